@@ -1,0 +1,35 @@
+# ornithopter: every target creates the virtual environment if it is missing and
+# installs the project into it, so each works on a fresh machine by itself.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test bench lint warm clean
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --upgrade pip
+
+$(STAMP): $(PY) pyproject.toml
+	$(PY) -m pip install -e ".[test]"
+	touch $(STAMP)
+
+warm: $(STAMP)
+	$(PY) -m ornithopter._warm
+
+demo: warm
+	$(VENV)/bin/ornithopter demo --out results
+
+test: warm
+	$(PY) -m ruff check src tests benchmarks examples scripts
+	$(PY) -m pytest -n 2 --durations=15
+
+bench: warm
+	$(PY) benchmarks/run_all.py
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks examples scripts
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

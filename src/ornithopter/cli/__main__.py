@@ -1,0 +1,5 @@
+import sys
+
+from ornithopter.cli import main
+
+sys.exit(main())
