@@ -22,14 +22,14 @@ demo: warm
 	$(VENV)/bin/ornithopter demo --out results
 
 test: warm
-	$(PY) -m ruff check src tests benchmarks examples scripts
+	$(PY) -m ruff check .
 	$(PY) -m pytest -n 2 --durations=15
 
 bench: warm
 	$(PY) benchmarks/run_all.py
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks examples scripts
+	$(PY) -m ruff check .
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
