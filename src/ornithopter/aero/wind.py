@@ -1,0 +1,384 @@
+"""Wind: constant wind, discrete (1 - cosine) gusts and Dryden turbulence on a time grid.
+
+Every wind model is pre-evaluated into a :class:`WindField` -- a uniform time grid of NED
+wind vectors -- so that the flight model's right-hand side only interpolates it (compiled
+:func:`wind_at_k`). Random turbulence is therefore generated once, seeded, outside the
+integrator, and the integrator keeps its order as long as the grid spacing is a multiple of
+the integration step and aligned with it (the interpolant is linear between grid points).
+
+Sources
+-------
+* Discrete gust: MIL-F-8785C (1980) section 3.7.3 and MIL-HDBK-1797 (1997) section 4.9.3,
+  ``v = (v_m / 2) (1 - cos(pi x / d_m))`` over the gust gradient distance ``d_m``; the full
+  "1 - cosine" wave (rise and fall over ``2 d_m``) is the form of 14 CFR 25.341(a).
+* Dryden turbulence: MIL-F-8785C section 3.7.2.2 (forms of the spectra, Table IV) and the
+  low-altitude scales of section 3.7.2.3 / MIL-HDBK-1797 section 4.9.2 (h < 1000 ft):
+  ``L_w = h``, ``L_u = L_v = h / (0.177 + 0.000823 h)**1.2`` [ft],
+  ``sigma_w = 0.1 W20``, ``sigma_u / sigma_w = sigma_v / sigma_w = (0.177 + 0.000823 h)**-0.4``.
+  One-sided spectra in spatial-frequency-scaled angular frequency omega [rad/s]
+  (``integral_0^inf Phi d omega = sigma**2``)::
+
+      Phi_u(w) = sigma_u**2 (2 L_u / (pi V)) / (1 + (L_u w / V)**2)
+      Phi_v(w) = sigma_v**2 (L_v / (pi V)) (1 + 3 (L_v w / V)**2) / (1 + (L_v w / V)**2)**2
+
+  (Phi_w like Phi_v with L_w). Taylor's frozen-turbulence hypothesis at airspeed V.
+  The series is produced by the exact discrete equivalent of the shaping filters
+  (Van Loan 1978, "Computing integrals involving the matrix exponential", IEEE TAC 23(3)),
+  started from the stationary covariance, so the samples have exactly the continuous
+  process's autocovariance at the grid times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from ornithopter.errors import ModelError
+
+__all__ = [
+    "DrydenParameters",
+    "WindField",
+    "constant_wind",
+    "discrete_gust",
+    "dryden_parameters",
+    "dryden_psd",
+    "dryden_turbulence",
+    "wind_at_k",
+]
+
+FT = 0.3048  # [m]
+KNOT = 0.514444  # [m/s]
+
+
+@njit(cache=True)
+def wind_at_k(t0: float, dt: float, values: np.ndarray, t: float) -> np.ndarray:
+    """Compiled linear interpolation of a wind table at time ``t`` [s].
+
+    ``values`` (n, 3) NED wind [m/s] at ``t0 + k dt``; held constant outside the grid,
+    and a single row means a constant wind.
+    """
+    n = values.shape[0]
+    out = np.empty(3)
+    if n == 1:
+        out[:] = values[0]
+        return out
+    x = (t - t0) / dt
+    if x <= 0.0:
+        out[:] = values[0]
+        return out
+    if x >= n - 1:
+        out[:] = values[n - 1]
+        return out
+    k = int(x)  # x > 0 here, so truncation is the floor
+    f = x - k
+    for i in range(3):
+        out[i] = (1.0 - f) * values[k, i] + f * values[k + 1, i]
+    return out
+
+
+@dataclass(frozen=True)
+class WindField:
+    """Wind on a uniform time grid, NED components [m/s].
+
+    Attributes
+    ----------
+    t0 : float
+        Time of the first sample [s].
+    dt : float
+        Grid spacing [s] (ignored for a single-row, constant field).
+    values : numpy.ndarray
+        (n, 3) wind velocity of the air relative to the ground, NED [m/s] (read-only).
+    """
+
+    t0: float
+    dt: float
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        vals = np.array(self.values, dtype=float)
+        if vals.ndim != 2 or vals.shape[1] != 3 or vals.shape[0] < 1:
+            raise ModelError(f"wind values must have shape (n, 3), got {vals.shape}")
+        if not np.all(np.isfinite(vals)):
+            raise ModelError("wind values must be finite")
+        if vals.shape[0] > 1 and not (np.isfinite(self.dt) and self.dt > 0):
+            raise ModelError(f"wind grid spacing dt must be positive, got {self.dt}")
+        vals.setflags(write=False)
+        object.__setattr__(self, "values", vals)
+        object.__setattr__(self, "t0", float(self.t0))
+        object.__setattr__(self, "dt", float(self.dt))
+
+    @property
+    def times(self) -> np.ndarray:
+        """Grid times [s]."""
+        return self.t0 + self.dt * np.arange(self.values.shape[0])
+
+    def at(self, t: float | np.ndarray) -> np.ndarray:
+        """Wind [m/s] NED at time(s) ``t`` [s], linear between grid points; shape (..., 3)."""
+        tt = np.asarray(t, dtype=float)
+        if self.values.shape[0] == 1:
+            return np.broadcast_to(self.values[0], (*tt.shape, 3)).copy()
+        grid = self.times
+        return np.stack([np.interp(tt, grid, self.values[:, i]) for i in range(3)], axis=-1)
+
+    def __add__(self, other: WindField) -> WindField:
+        """Superpose two fields on the same grid (a constant field adds to any grid)."""
+        if not isinstance(other, WindField):
+            return NotImplemented
+        a, b = self, other
+        if a.values.shape[0] == 1:
+            a, b = b, a
+        if b.values.shape[0] == 1:
+            return WindField(a.t0, a.dt, a.values + b.values[0])
+        if a.values.shape != b.values.shape or a.t0 != b.t0 or not np.isclose(a.dt, b.dt):
+            raise ModelError("wind fields must share the time grid (t0, dt, length) to be added")
+        return WindField(a.t0, a.dt, a.values + b.values)
+
+
+def _grid(duration: float, dt: float, t0: float) -> np.ndarray:
+    if not (np.isfinite(duration) and duration > 0):
+        raise ModelError(f"duration must be positive, got {duration}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ModelError(f"dt must be positive, got {dt}")
+    n = round(float(duration) / float(dt)) + 1
+    return t0 + dt * np.arange(n)
+
+
+def _vector3(value, name: str) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ModelError(f"{name} must be a finite 3-vector, got {value!r}")
+    return v
+
+
+def constant_wind(wind_ned) -> WindField:
+    """A constant wind, NED components [m/s] (e.g. ``(-3, 0, 0)`` blows from the north)."""
+    return WindField(0.0, 1.0, _vector3(wind_ned, "wind_ned")[None, :])
+
+
+def discrete_gust(
+    *,
+    amplitude: float,
+    gradient_distance: float,
+    airspeed: float,
+    direction=(0.0, 0.0, -1.0),
+    start: float = 0.0,
+    duration: float,
+    dt: float,
+    hold: bool = False,
+    t0: float = 0.0,
+) -> WindField:
+    """Discrete "1 - cosine" gust met at ``airspeed`` (frozen in space, Taylor).
+
+    Parameters
+    ----------
+    amplitude : float
+        Gust peak ``v_m`` [m/s] (may be negative).
+    gradient_distance : float
+        ``d_m`` [m]: distance over which the gust builds up to its peak.
+    airspeed : float
+        Speed at which the vehicle traverses the gust [m/s]; ``x = V (t - start)``.
+    direction : array_like, shape (3,)
+        NED direction of the gust velocity (normalised); default (0, 0, -1) = updraft.
+    start : float
+        Time at which the vehicle enters the gust [s].
+    duration, dt : float
+        Length and spacing of the time grid [s].
+    hold : bool
+        False (default): full wave ``(v_m/2)(1 - cos(pi x/d_m))`` for 0 <= x <= 2 d_m, zero
+        after (14 CFR 25.341). True: MIL-F-8785C 3.7.3 rise over d_m then hold v_m.
+    t0 : float
+        Time of the first grid sample [s].
+
+    Returns
+    -------
+    WindField
+    """
+    if not (np.isfinite(gradient_distance) and gradient_distance > 0):
+        raise ModelError(f"gradient_distance must be positive, got {gradient_distance}")
+    if not (np.isfinite(airspeed) and airspeed > 0):
+        raise ModelError(f"airspeed must be positive, got {airspeed}")
+    if not np.isfinite(amplitude):
+        raise ModelError("amplitude must be finite")
+    d = _vector3(direction, "direction")
+    nd = np.linalg.norm(d)
+    if nd == 0:
+        raise ModelError("direction must be non-zero")
+    t = _grid(duration, dt, t0)
+    x = airspeed * (t - start)
+    shape = 0.5 * amplitude * (1.0 - np.cos(np.pi * x / gradient_distance))
+    end = gradient_distance if hold else 2.0 * gradient_distance
+    shape = np.where(x < 0, 0.0, np.where(x <= end, shape, amplitude if hold else 0.0))
+    return WindField(t0, dt, shape[:, None] * (d / nd)[None, :])
+
+
+@dataclass(frozen=True)
+class DrydenParameters:
+    """Dryden turbulence intensities [m/s] and scale lengths [m] (u, v, w)."""
+
+    sigma: tuple[float, float, float]
+    length: tuple[float, float, float]
+
+
+def dryden_parameters(*, altitude: float, wind_20ft: float) -> DrydenParameters:
+    """Low-altitude Dryden intensities and scales (MIL-F-8785C 3.7.2.3, h < 1000 ft).
+
+    Parameters
+    ----------
+    altitude : float
+        Height above ground [m]; clamped below at 10 ft (MIL-HDBK-1797 lower limit).
+    wind_20ft : float
+        Mean wind speed 20 ft above ground, ``W20`` [m/s] (light 15 kt, moderate 30 kt,
+        severe 45 kt).
+
+    Returns
+    -------
+    DrydenParameters
+        ``sigma_w = 0.1 W20``, ``sigma_u = sigma_v = sigma_w / (0.177 + 0.000823 h)**0.4``,
+        ``L_w = h``, ``L_u = L_v = h / (0.177 + 0.000823 h)**1.2`` (h in ft in the formulas).
+    """
+    if not (np.isfinite(altitude) and altitude >= 0):
+        raise ModelError(f"altitude must be non-negative, got {altitude}")
+    if not (np.isfinite(wind_20ft) and wind_20ft >= 0):
+        raise ModelError(f"wind_20ft must be non-negative, got {wind_20ft}")
+    h_ft = min(max(altitude / FT, 10.0), 1000.0)
+    k = 0.177 + 0.000823 * h_ft
+    sw = 0.1 * wind_20ft
+    su = sw / k**0.4
+    lw = h_ft * FT
+    lu = h_ft / k**1.2 * FT
+    return DrydenParameters((su, su, sw), (lu, lu, lw))
+
+
+def dryden_psd(omega: np.ndarray, *, sigma: float, length: float, airspeed: float,
+               component: str) -> np.ndarray:
+    """One-sided Dryden spectrum Phi(omega) [(m/s)^2 / (rad/s)] (MIL-F-8785C Table IV).
+
+    ``component`` is "u" (longitudinal form) or "v"/"w" (lateral/vertical form);
+    ``integral_0^inf Phi d omega = sigma**2``.
+    """
+    w = np.asarray(omega, dtype=float)
+    x = length * w / airspeed
+    if component == "u":
+        return sigma**2 * 2.0 * length / (np.pi * airspeed) / (1.0 + x**2)
+    if component in ("v", "w"):
+        return sigma**2 * length / (np.pi * airspeed) * (1.0 + 3.0 * x**2) / (1.0 + x**2) ** 2
+    raise ModelError(f"component must be 'u', 'v' or 'w', got {component!r}")
+
+
+def _shaping_filter(sigma: float, length: float, airspeed: float, component: str):
+    """State-space (A, B, C) of sqrt(pi) H(s), driven by unit-intensity white noise."""
+    tau = length / airspeed
+    if component == "u":
+        k = sigma * math.sqrt(2.0 * tau)
+        return np.array([[-1.0 / tau]]), np.array([[1.0]]), np.array([[k / tau]])
+    k = sigma * math.sqrt(tau)
+    a = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
+    b = np.array([[0.0], [1.0]])
+    c = (k / tau**2) * np.array([[1.0, math.sqrt(3.0) * tau]])
+    return a, b, c
+
+
+@njit(cache=True)
+def _propagate(phi: np.ndarray, chol: np.ndarray, x0: np.ndarray, z: np.ndarray,
+               c: np.ndarray) -> np.ndarray:
+    n = z.shape[0]
+    m = x0.shape[0]
+    y = np.empty(n)
+    x = x0.copy()
+    for k in range(n):
+        s = 0.0
+        for i in range(m):
+            s += c[i] * x[i]
+        y[k] = s
+        xn = np.zeros(m)
+        for i in range(m):
+            for j in range(m):
+                xn[i] += phi[i, j] * x[j] + chol[i, j] * z[k, j]
+        x = xn
+    return y
+
+
+def dryden_turbulence(
+    *,
+    airspeed: float,
+    duration: float,
+    dt: float,
+    seed: int | np.random.Generator,
+    sigma=None,
+    length=None,
+    altitude: float | None = None,
+    wind_20ft: float | None = None,
+    heading: float = 0.0,
+    t0: float = 0.0,
+) -> WindField:
+    """Seeded Dryden turbulence (u, v, w) as a NED wind time series.
+
+    Give either ``sigma`` and ``length`` (each (u, v, w) [m/s], [m]) or ``altitude`` and
+    ``wind_20ft`` (:func:`dryden_parameters`).
+
+    Parameters
+    ----------
+    airspeed : float
+        Mean airspeed V [m/s] (Taylor's hypothesis: the time scale of component i is L_i/V).
+    duration, dt : float
+        Length and spacing of the grid [s].
+    seed : int or numpy.random.Generator
+        Randomness source (required: no hidden global state).
+    sigma, length : array_like of 3 floats, optional
+        Intensities [m/s] and scale lengths [m].
+    altitude, wind_20ft : float, optional
+        Height above ground [m] and W20 [m/s] for the MIL-F-8785C low-altitude model.
+    heading : float
+        Direction of flight [rad] from north: the turbulence u axis is horizontal along
+        it, v to the right, w down.
+    t0 : float
+        First grid time [s].
+
+    Returns
+    -------
+    WindField
+        Zero-mean stationary turbulence, exact discrete equivalent of the Dryden filters.
+    """
+    if not (np.isfinite(airspeed) and airspeed > 0):
+        raise ModelError(f"airspeed must be positive, got {airspeed}")
+    if sigma is None and length is None:
+        if altitude is None or wind_20ft is None:
+            raise ModelError("give sigma and length, or altitude and wind_20ft")
+        par = dryden_parameters(altitude=altitude, wind_20ft=wind_20ft)
+        sigma, length = par.sigma, par.length
+    elif sigma is None or length is None:
+        raise ModelError("sigma and length must be given together")
+    sig = _vector3(sigma, "sigma")
+    lng = _vector3(length, "length")
+    if np.any(sig < 0) or np.any(lng <= 0):
+        raise ModelError("sigma must be >= 0 and length > 0")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    t = _grid(duration, dt, t0)
+    n = t.size
+    turb = np.zeros((n, 3))
+    for i, comp in enumerate("uvw"):
+        if sig[i] == 0.0:
+            continue
+        a, b, c = _shaping_filter(sig[i], lng[i], airspeed, comp)
+        m = a.shape[0]
+        # Van Loan: expm([[-A, B B^T], [0, A^T]] dt) -> Phi = F22^T, Qd = Phi F12
+        big = np.zeros((2 * m, 2 * m))
+        big[:m, :m] = -a
+        big[:m, m:] = b @ b.T
+        big[m:, m:] = a.T
+        f = scipy.linalg.expm(big * dt)
+        phi = f[m:, m:].T
+        qd = phi @ f[:m, m:]
+        qd = 0.5 * (qd + qd.T)
+        p_stat = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
+        x0 = np.linalg.cholesky(p_stat) @ rng.standard_normal(m)
+        chol = np.linalg.cholesky(qd)
+        z = rng.standard_normal((n, m))
+        turb[:, i] = _propagate(np.ascontiguousarray(phi), chol, x0, z, c[0].copy())
+    ch, sh = math.cos(heading), math.sin(heading)
+    rot = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+    return WindField(t0, dt, turb @ rot.T)
