@@ -1,0 +1,226 @@
+"""Residual autocorrelation and the coloured-residual covariance correction.
+
+Morelli, E. A. and Klein, V., "Accurate estimation of the parameter covariance matrix
+from flight data with coloured residuals", J. Guidance, Control, and Dynamics 20(6),
+1997; Klein & Morelli, *Aircraft System Identification*, AIAA 2006, §5.2.3 and §6.4.
+Everything here is private to :mod:`ornithopter.sysid`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _next_fast(n: int) -> int:
+    """Smallest power of two >= n."""
+    return 1 << max(int(n) - 1, 0).bit_length()
+
+
+def auto_lag(r: np.ndarray) -> np.ndarray:
+    """Automatic truncation lag of a residual autocorrelation.
+
+    Twice the first lag at which the normalised autocorrelation R(k)/R(0) falls inside
+    the 95 % band of white noise, 2/sqrt(N) (Box & Jenkins' large-lag standard error).
+    Summing every lag of a sample autocorrelation (Morelli & Klein 1997) biases the
+    corrected bound low when the regressors are slowly varying, because the residuals are
+    orthogonal to the regressors; truncating where the correlation has died out removes
+    most of that bias (the same idea as the Newey-West lag truncation).
+
+    Parameters
+    ----------
+    r : ndarray, shape (N,) or (N, K)
+        Autocorrelation at lags 0..N-1.
+
+    Returns
+    -------
+    ndarray of int, shape () or (K,)
+    """
+    n = r.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = r / r[0]
+    inside = rho < 2.0 / np.sqrt(n)
+    inside[-1] = True
+    return np.minimum(2 * np.argmax(inside, axis=0), n - 1)
+
+
+def autocorrelation(v: np.ndarray, *, max_lag: int | str | None = None) -> np.ndarray:
+    """Biased sample autocorrelation of the residuals along axis 0.
+
+    R(k) = (1/N) Σ_{i=0}^{N-1-k} v_i v_{i+k}, k = 0 .. N-1 (Klein & Morelli eq. 5.57).
+
+    Parameters
+    ----------
+    v : ndarray, shape (N,) or (N, K)
+        Residual sequence(s) (K independent sequences in columns).
+    max_lag : int or "auto", optional
+        Lags beyond this are set to zero (``None``: all lags, as Morelli & Klein 1997;
+        ``"auto"``: :func:`auto_lag`).
+
+    Returns
+    -------
+    ndarray, shape like ``v``
+        R(k) for k = 0 .. N-1.
+    """
+    n = v.shape[0]
+    nfft = _next_fast(2 * n)
+    f = np.fft.rfft(v, n=nfft, axis=0)
+    r = np.fft.irfft(f * np.conj(f), n=nfft, axis=0)[:n] / n
+    if isinstance(max_lag, str):
+        lag = auto_lag(r)
+        k = np.arange(n).reshape((n,) + (1,) * (r.ndim - 1))
+        r = np.where(k > lag, 0.0, r)
+    elif max_lag is not None and max_lag + 1 < n:
+        r[max_lag + 1 :] = 0.0
+    return r
+
+
+def toeplitz_apply(r: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Apply the symmetric Toeplitz matrix T_ij = r(|i-j|) to the columns of x.
+
+    Parameters
+    ----------
+    r : ndarray, shape (N,) or (N, K)
+        Autocorrelation at lags 0..N-1 (K sequences).
+    x : ndarray, shape (N, p)
+        Columns to multiply.
+
+    Returns
+    -------
+    ndarray, shape (N, p) or (N, p, K)
+        ``T @ x`` for each sequence.
+    """
+    n = x.shape[0]
+    full = np.concatenate([r[:0:-1], r], axis=0)  # lags -(N-1) .. N-1
+    nfft = _next_fast(3 * n - 2)
+    fr = np.fft.rfft(full, n=nfft, axis=0)
+    fx = np.fft.rfft(x, n=nfft, axis=0)
+    if r.ndim == 1:
+        y = np.fft.irfft(fr[:, None] * fx, n=nfft, axis=0)
+    else:
+        y = np.fft.irfft(fr[:, None, :] * fx[:, :, None], n=nfft, axis=0)
+    return y[n - 1 : 2 * n - 1]
+
+
+def coloured_middle(
+    s: np.ndarray,
+    v: np.ndarray,
+    *,
+    max_lag: int | str | None = "auto",
+    debias: np.ndarray | None = None,
+) -> np.ndarray:
+    """The middle matrix Σ_i Σ_j s_i R_vv(i-j) s_jᵀ of the sandwich covariance.
+
+    Parameters
+    ----------
+    s : ndarray, shape (N, p)
+        Regressors (equation error) or weighted sensitivities (output error).
+    v : ndarray, shape (N,) or (N, K)
+        Residuals.
+    max_lag : int, "auto" or None
+        Truncation of the autocorrelation (``None``: all lags).
+    debias : ndarray, shape (N, p'), optional
+        Regressors the residuals are orthogonal to; when given (and the lags are
+        truncated), the projection bias is removed (:func:`debiased_autocorrelation`).
+
+    Returns
+    -------
+    ndarray, shape (p, p) or (p, p, K)
+    """
+    n = v.shape[0]
+    r = autocorrelation(v)
+    if max_lag is None:
+        pass
+    else:
+        lag = auto_lag(r) if isinstance(max_lag, str) else np.full(r.shape[1:], int(max_lag))
+        lag = np.minimum(lag, n - 1)
+        if debias is not None:
+            r = debiased_autocorrelation(r, debias, lag)
+        else:
+            k = np.arange(n).reshape((n,) + (1,) * (r.ndim - 1))
+            r = np.where(k > lag, 0.0, r)
+    y = toeplitz_apply(r, s)
+    if v.ndim == 1:
+        m = s.T @ y
+    else:
+        m = np.einsum("ia,ibk->abk", s, y)
+    return 0.5 * (m + np.swapaxes(m, 0, 1))
+
+
+def _xcorr_all(a: np.ndarray, b: np.ndarray, n_lags: int) -> np.ndarray:
+    """c[k] = Σ_i a[i+k]·b[i] (summed over columns) for k = 0 .. n_lags-1."""
+    n = a.shape[0]
+    nfft = _next_fast(2 * n)
+    fa = np.fft.rfft(a, n=nfft, axis=0)
+    fb = np.fft.rfft(b, n=nfft, axis=0)
+    c = np.fft.irfft(np.sum(fa * np.conj(fb), axis=1), n=nfft)
+    return c[:n_lags]
+
+
+def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
+    """Expected sample autocovariance of least-squares residuals, as a linear map.
+
+    For residuals v = P e with P = I − X(XᵀX)⁻¹Xᵀ and noise autocovariance r(m) that
+    vanishes beyond lag L = n_lags − 1, E[R̂(k)] = Σ_m A_km r(m) with
+    A_km = (1/N) tr(S_k P B_m P) (S_k the k-th shift, B_m the symmetric Toeplitz basis).
+    Solving A r = R̂ removes the bias the projection puts into the sample autocovariance
+    (and the (N−k)/N taper of the biased estimator). Computed through the thin QR factor
+    of X with FFT cross-correlations, O(L·n_p·N log N).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, p)
+        Regressors.
+    n_lags : int
+        Number of lags L + 1.
+
+    Returns
+    -------
+    ndarray, shape (n_lags, n_lags)
+    """
+    n = x.shape[0]
+    q, _ = np.linalg.qr(x)
+    a = np.zeros((n_lags, n_lags))
+    for m in range(n_lags):
+        # W = B_m Q  (B_0 = I, B_m = S_m + S_mᵀ: shifts up and down by m)
+        if m == 0:
+            w = q.copy()
+        else:
+            w = np.zeros_like(q)
+            w[:-m] += q[m:]
+            w[m:] += q[:-m]
+        g = q.T @ w  # Qᵀ B_m Q
+        col = np.zeros(n_lags)
+        col[m] = float(n - m) if m > 0 else float(n)
+        col -= _xcorr_all(q, w, n_lags)  # d_k(Q Wᵀ) = Σ_i Q[i+k]·W[i]
+        col -= _xcorr_all(w, q, n_lags)  # d_k(W Qᵀ) = Σ_i W[i+k]·Q[i]
+        qg = q @ g
+        col += _xcorr_all(q, qg, n_lags)  # d_k(Q G Qᵀ) = Σ_i Q[i+k]·(Q G)[i]
+        a[:, m] = col
+    return a / n
+
+
+def debiased_autocorrelation(r: np.ndarray, x: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    """Autocovariance of the noise from that of least-squares residuals (see above).
+
+    Parameters
+    ----------
+    r : ndarray, shape (N,) or (N, K)
+        Biased sample autocovariance of the residuals.
+    x : ndarray, shape (N, p)
+        The regressors the residuals are orthogonal to.
+    lags : ndarray of int, shape () or (K,)
+        Truncation lag of each sequence.
+
+    Returns
+    -------
+    ndarray, shape like ``r``
+        Estimated noise autocovariance, zero beyond each truncation lag.
+    """
+    lags = np.atleast_1d(np.asarray(lags, dtype=int))
+    rr = r if r.ndim == 2 else r[:, None]
+    out = np.zeros_like(rr)
+    a = projection_bias_matrix(x, int(lags.max()) + 1)
+    for lag in np.unique(lags):
+        cols = np.flatnonzero(lags == lag)
+        out[: lag + 1, cols] = np.linalg.solve(a[: lag + 1, : lag + 1], rr[: lag + 1, cols])
+    return out if r.ndim == 2 else out[:, 0]
