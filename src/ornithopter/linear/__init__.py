@@ -1,0 +1,67 @@
+"""Linear models: LTI and linear time-periodic (LTP) models, Floquet analysis, averaged and
+harmonic-balance models, modes, controllability and observability (SPEC §7).
+
+Names are imported lazily. ``trim`` and ``linearize`` (periodic trim and LTP linearization of
+the nonlinear flight model) live in ``ornithopter.linear.trim`` and
+``ornithopter.linear.linearize``; everything else here works on matrices and on callables
+``A(t)``, ``B(t)`` and does not need the flight model.
+
+Examples
+--------
+>>> import numpy as np
+>>> from ornithopter.linear import floquet_multipliers
+>>> mu = floquet_multipliers(lambda t: np.array([[-1.0]]), 2.0, 10)
+>>> bool(np.isclose(mu[0], np.exp(-2.0)))
+True
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+# public name -> module that defines it
+_EXPORTS: dict[str, str] = {
+    "LTPModel": "ornithopter.linear.ltp",
+    "LinearModel": "ornithopter.linear.ltp",
+    "Mode": "ornithopter.linear.modes",
+    "modes": "ornithopter.linear.modes",
+    "FloquetResult": "ornithopter.linear.floquet_analysis",
+    "FloquetLyapunov": "ornithopter.linear.floquet_analysis",
+    "NeutralMultiplier": "ornithopter.linear.floquet_analysis",
+    "floquet": "ornithopter.linear.floquet_analysis",
+    "floquet_multipliers": "ornithopter.linear.floquet_analysis",
+    "monodromy": "ornithopter.linear.floquet_analysis",
+    "transition_matrix": "ornithopter.linear.floquet_analysis",
+    "floquet_lyapunov": "ornithopter.linear.floquet_analysis",
+    "HarmonicModel": "ornithopter.linear.harmonic",
+    "harmonic_state_space": "ornithopter.linear.harmonic",
+    "PeriodicDiscreteSystem": "ornithopter.linear.lifting",
+    "discretize": "ornithopter.linear.lifting",
+    "RankResult": "ornithopter.linear.controllability",
+    "controllability": "ornithopter.linear.controllability",
+    "observability": "ornithopter.linear.controllability",
+    "gramian": "ornithopter.linear.controllability",
+    "periodic_controllability": "ornithopter.linear.controllability",
+    "periodic_observability": "ornithopter.linear.controllability",
+    # built with the flight model (other modules of this package)
+    "trim": "ornithopter.linear.trim",
+    "PeriodicTrim": "ornithopter.linear.trim",
+    "linearize": "ornithopter.linear.linearize",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        # importing a submodule named like the function (trim.py defines trim) binds the
+        # module object to this package; rebind the public name to the function.
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'ornithopter.linear' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

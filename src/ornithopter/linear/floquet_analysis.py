@@ -1,0 +1,543 @@
+"""State-transition and monodromy matrices, Floquet multipliers and exponents, and the
+Floquet–Lyapunov factorisation of a linear time-periodic system ẋ = A(t) x.
+
+The state-transition matrix over [t0, t1] is the ordered product of sub-interval
+propagators, each the matrix exponential of a Magnus expansion built from A(t) at
+Gauss–Legendre nodes:
+
+- ``"magnus4"`` (default, order 4): Ω = h/2 (A₁ + A₂) + (√3/12) h² (A₂A₁ − A₁A₂), nodes
+  c = 1/2 ∓ √3/6 (Blanes, Casas & Ros, *Physics Reports* 470, 2009, eq. (253));
+- ``"magnus6"`` (order 6): three Gauss nodes, the commutator-free-of-high-order scheme of
+  Blanes, Casas & Ros (2009), eq. (257);
+- ``"magnus2"`` (order 2): the exponential midpoint rule Ω = h A(t + h/2).
+
+The monodromy M = Φ(t0 + T, t0) gives the Floquet multipliers μ = eig(M); the system is
+asymptotically stable iff every |μ| < 1 (Floquet theory: Yakubovich & Starzhinskii,
+*Linear Differential Equations with Periodic Coefficients*, 1975, ch. II; Grauer & Hubbard
+2013, periodic-orbit stability). The Floquet exponents are λ = ln(μ) / T on the principal
+branch, Im λ ∈ (−π/T, π/T]: they are defined only modulo i 2π / T, so compare them with the
+averaged model's eigenvalues on the same branch (SPEC §7).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from ornithopter.errors import ModelError, OrnithopterWarning
+
+__all__ = [
+    "FloquetLyapunov",
+    "FloquetResult",
+    "NeutralMultiplier",
+    "floquet",
+    "floquet_lyapunov",
+    "floquet_multipliers",
+    "monodromy",
+    "propagators",
+    "transition_matrix",
+]
+
+Method = Literal["magnus2", "magnus4", "magnus6"]
+_METHODS = ("magnus2", "magnus4", "magnus6")
+_ORDER = {"magnus2": 2, "magnus4": 4, "magnus6": 6}
+
+
+def _sampler(
+    A_of_t: Any, vectorized: bool = False
+) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """A vectorised evaluator times (k,) -> (k, n, n) for an LTPModel or any callable."""
+    if hasattr(A_of_t, "A_at"):
+        return lambda t: np.asarray(A_of_t.A_at(t), dtype=float)
+    if not callable(A_of_t):
+        raise ModelError("A_of_t must be a callable A(t) -> (n, n) or an LTPModel")
+
+    def sample(t: NDArray[np.float64]) -> NDArray[np.float64]:
+        if vectorized:
+            out = np.asarray(A_of_t(t), dtype=float)
+            if out.ndim != 3 or out.shape[0] != len(t):
+                raise ModelError(
+                    f"a vectorized A_of_t(t) must return shape (len(t), n, n), got {out.shape}"
+                )
+        else:
+            out = np.stack([np.asarray(A_of_t(float(tk)), dtype=float) for tk in t])
+        if out.ndim != 3 or out.shape[1] != out.shape[2]:
+            raise ModelError(f"A_of_t(t) must return a square matrix, got shape {out.shape[1:]}")
+        if not np.all(np.isfinite(out)):
+            raise ModelError("A_of_t(t) returned non-finite values")
+        return out
+
+    return sample
+
+
+def _check_steps(n_steps: int) -> int:
+    if isinstance(n_steps, bool) or int(n_steps) != n_steps or n_steps < 1:
+        raise ModelError(f"n_steps must be a positive integer, got {n_steps!r}")
+    return int(n_steps)
+
+
+def propagators(
+    A_of_t: Any,
+    t0: float,
+    t1: float,
+    n_steps: int,
+    *,
+    method: Method = "magnus4",
+    vectorized: bool = False,
+) -> NDArray[np.float64]:
+    """Sub-interval transition matrices Φ(t_{k+1}, t_k) on a uniform grid over [t0, t1].
+
+    Parameters
+    ----------
+    A_of_t : callable or LTPModel
+        ``A_of_t(t) -> (n, n)``.
+    t0, t1 : float
+        Interval [s].
+    n_steps : int
+        Number of equal sub-intervals.
+    method : {"magnus2", "magnus4", "magnus6"}
+        Magnus integrator (module docstring).
+    vectorized : bool
+        Whether ``A_of_t`` accepts an array of times (k,) and returns (k, n, n); much
+        faster than one call per node.
+
+    Returns
+    -------
+    ndarray, shape (n_steps, n, n)
+    """
+    if method not in _METHODS:
+        raise ModelError(f"method must be one of {_METHODS}, got {method!r}")
+    n_steps = _check_steps(n_steps)
+    if not (np.isfinite(t0) and np.isfinite(t1)):
+        raise ModelError("t0 and t1 must be finite")
+    sample = _sampler(A_of_t, vectorized)
+    h = (float(t1) - float(t0)) / n_steps
+    ts = float(t0) + h * np.arange(n_steps)
+    if method == "magnus2":
+        omega = h * sample(ts + 0.5 * h)
+    elif method == "magnus4":
+        d = np.sqrt(3.0) / 6.0
+        A1 = sample(ts + (0.5 - d) * h)
+        A2 = sample(ts + (0.5 + d) * h)
+        omega = 0.5 * h * (A1 + A2) + (np.sqrt(3.0) / 12.0) * h * h * (A2 @ A1 - A1 @ A2)
+    else:  # magnus6, Blanes, Casas & Ros (2009) eq. (257)
+        d = np.sqrt(15.0) / 10.0
+        A1 = sample(ts + (0.5 - d) * h)
+        A2 = sample(ts + 0.5 * h)
+        A3 = sample(ts + (0.5 + d) * h)
+        a1 = h * A2
+        a2 = (np.sqrt(15.0) * h / 3.0) * (A3 - A1)
+        a3 = (10.0 * h / 3.0) * (A3 - 2.0 * A2 + A1)
+
+        def com(X: NDArray, Y: NDArray) -> NDArray:
+            return X @ Y - Y @ X
+
+        C1 = com(a1, a2)
+        C2 = -(1.0 / 60.0) * com(a1, 2.0 * a3 + C1)
+        omega = a1 + a3 / 12.0 + (1.0 / 240.0) * com(-20.0 * a1 - a3 + C1, a2 + C2)
+    return sla.expm(omega)
+
+
+def _chain(steps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cumulative products Φ(t_k, t_0), k = 0 … n_steps."""
+    n = steps.shape[1]
+    out = np.empty((steps.shape[0] + 1, n, n))
+    out[0] = np.eye(n)
+    for k in range(steps.shape[0]):
+        out[k + 1] = steps[k] @ out[k]
+    return out
+
+
+def transition_matrix(
+    A_of_t: Any,
+    t0: float,
+    t1: float,
+    n_steps: int,
+    *,
+    method: Method = "magnus4",
+    vectorized: bool = False,
+) -> NDArray[np.float64]:
+    """The state-transition matrix Φ(t1, t0) of ẋ = A(t) x (product of sub-interval
+    propagators; arguments as in :func:`propagators`).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    steps = propagators(A_of_t, t0, t1, n_steps, method=method, vectorized=vectorized)
+    return _chain(steps)[-1]
+
+
+def _period(A_of_t: Any, period: float | None) -> float:
+    if period is None:
+        if hasattr(A_of_t, "period"):
+            return float(A_of_t.period)
+        raise ModelError("period is required for a callable A_of_t")
+    T = float(period)
+    if not (np.isfinite(T) and T > 0):
+        raise ModelError(f"period must be positive, got {period}")
+    if hasattr(A_of_t, "A_at") and not np.isclose(T, A_of_t.period, rtol=1e-12):
+        raise ModelError(f"period {T} differs from the LTP model's period {A_of_t.period}")
+    return T
+
+
+def monodromy(
+    A_of_t: Any,
+    period: float,
+    n_steps: int,
+    *,
+    t0: float = 0.0,
+    method: Method = "magnus4",
+    vectorized: bool = False,
+) -> NDArray[np.float64]:
+    """The monodromy matrix M = Φ(t0 + T, t0) of a T-periodic ẋ = A(t) x.
+
+    Parameters
+    ----------
+    A_of_t : callable or LTPModel
+        ``A_of_t(t) -> (n, n)``, periodic with ``period``.
+    period : float
+        T [s].
+    n_steps : int
+        Sub-intervals per period.
+    t0 : float
+        Start time (phase) [s]; the multipliers do not depend on it.
+    method : {"magnus2", "magnus4", "magnus6"}
+        Integrator of each sub-interval.
+    vectorized : bool
+        Whether ``A_of_t`` accepts an array of times (see :func:`propagators`).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    T = _period(A_of_t, period)
+    return transition_matrix(A_of_t, t0, t0 + T, n_steps, method=method, vectorized=vectorized)
+
+
+def _sort_multipliers(mu: NDArray[np.complex128]) -> NDArray[np.intp]:
+    return np.lexsort((-mu.imag, -mu.real, -np.round(np.abs(mu), 12)))
+
+
+def floquet_multipliers(
+    A_of_t: Callable[[float], ArrayLike] | Any,
+    period: float,
+    n_steps: int,
+    *,
+    t0: float = 0.0,
+    method: Method = "magnus4",
+    vectorized: bool = False,
+) -> NDArray[np.complex128]:
+    """Floquet multipliers (eigenvalues of the monodromy) of a T-periodic ẋ = A(t) x.
+
+    Parameters
+    ----------
+    A_of_t : callable
+        ``A_of_t(t) -> (n, n)`` with A(t + T) = A(t) (an LTPModel is accepted too).
+    period : float
+        T [s].
+    n_steps : int
+        Sub-intervals per period of the Magnus product (error O(n_steps^-4) for
+        ``"magnus4"``).
+    t0, method, vectorized
+        See :func:`monodromy`.
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        Sorted by decreasing modulus.
+    """
+    M = monodromy(A_of_t, period, n_steps, t0=t0, method=method, vectorized=vectorized)
+    mu = np.linalg.eigvals(M)
+    return mu[_sort_multipliers(mu)]
+
+
+@dataclass(frozen=True)
+class NeutralMultiplier:
+    """A multiplier identified with an expected neutral direction.
+
+    Attributes
+    ----------
+    name : str
+        The direction's name (e.g. "north", "heading", "phase").
+    index : int
+        Index into ``FloquetResult.multipliers``.
+    multiplier : complex
+        The multiplier assigned (the unassigned one closest to 1).
+    residual : float
+        ‖(M − I) d‖ / ‖d‖ for the direction d.
+    chain_length : int
+        Smallest k with ‖(M − I)^k d‖ / ‖d‖ ≤ tol: 1 for an eigenvector, > 1 for a
+        generalized eigenvector (a Jordan chain, e.g. heading feeding position).
+    """
+
+    name: str
+    index: int
+    multiplier: complex
+    residual: float
+    chain_length: int
+
+
+@dataclass(frozen=True, eq=False)
+class FloquetResult:
+    """Floquet analysis of a T-periodic linear system.
+
+    Attributes
+    ----------
+    period : float
+        T [s].
+    t0 : float
+        Start time [s] of the monodromy Φ(t0 + T, t0).
+    times : ndarray, shape (n_steps + 1,)
+        t0 + k T / n_steps [s].
+    transitions : ndarray, shape (n_steps + 1, n, n)
+        Φ(times[k], t0).
+    monodromy : ndarray, shape (n, n)
+        M = Φ(t0 + T, t0).
+    multipliers : ndarray of complex, shape (n,)
+        eig(M), by decreasing modulus.
+    eigenvectors : ndarray, shape (n, n)
+        Column i is the right eigenvector of ``multipliers[i]``.
+    exponents : ndarray of complex, shape (n,)
+        ln(μ) / T [1/s], principal branch (Im in (−π/T, π/T]); defined modulo i 2π/T.
+    neutral : tuple of NeutralMultiplier
+        The multipliers identified with the expected neutral directions given.
+    stable : bool
+        All |μ| < 1 apart from the neutral ones.
+    spectral_radius : float
+        max |μ| over the non-neutral multipliers (0 if none).
+    state_names : tuple of str
+        State names (``x0 …`` for a bare callable).
+    method : str
+        Integrator used.
+    """
+
+    period: float
+    t0: float
+    times: NDArray[np.float64]
+    transitions: NDArray[np.float64]
+    monodromy: NDArray[np.float64]
+    multipliers: NDArray[np.complex128]
+    eigenvectors: NDArray[np.complex128]
+    exponents: NDArray[np.complex128]
+    neutral: tuple[NeutralMultiplier, ...]
+    stable: bool
+    spectral_radius: float
+    state_names: tuple[str, ...]
+    method: str
+
+    def lyapunov(self, *, real: bool = True) -> FloquetLyapunov:
+        """The Floquet–Lyapunov factorisation Φ(t) = P(t) e^{R t} (:func:`floquet_lyapunov`)."""
+        return floquet_lyapunov(self, real=real)
+
+
+def floquet(
+    ltp: Any,
+    *,
+    period: float | None = None,
+    n_steps: int | None = None,
+    t0: float = 0.0,
+    method: Method = "magnus4",
+    neutral: Mapping[str, ArrayLike | str] | Sequence[str] | None = None,
+    neutral_tol: float = 1e-6,
+    vectorized: bool = False,
+) -> FloquetResult:
+    """Floquet analysis: transition matrices over one period, monodromy, multipliers,
+    exponents, neutral multipliers and the stability test.
+
+    Parameters
+    ----------
+    ltp : LTPModel or callable
+        The system (its A(t)); a callable ``A(t) -> (n, n)`` needs ``period``.
+    period : float, optional
+        T [s]; defaults to the LTP model's period.
+    n_steps : int, optional
+        Sub-intervals per period; default ``max(ltp.n_t, 100)`` for an LTP model, 200
+        for a callable.
+    t0 : float
+        Start time (phase) [s].
+    method : {"magnus2", "magnus4", "magnus6"}
+        Integrator of each sub-interval.
+    neutral : mapping or sequence, optional
+        Expected neutral directions (SPEC §7: north, east, heading, altitude, the phase
+        along the orbit): a state name (the unit vector of that state), or a mapping
+        name -> state name or direction vector (n,). Each direction d is checked to lie in
+        the generalized eigenspace of μ = 1 (‖(M − I)^k d‖ ≤ ``neutral_tol`` ‖d‖ for some
+        k ≤ the number of directions) and is assigned the unassigned multiplier closest to
+        1; those are excluded from the stability test. A direction that fails the check is
+        reported with an ``OrnithopterWarning`` and not excluded.
+    neutral_tol : float
+        Tolerance of that check.
+    vectorized : bool
+        Whether a callable accepts an array of times (see :func:`propagators`).
+
+    Returns
+    -------
+    FloquetResult
+    """
+    T = _period(ltp, period)
+    if n_steps is None:
+        n_steps = max(int(ltp.n_t), 100) if hasattr(ltp, "n_t") else 200
+    steps = propagators(ltp, t0, t0 + T, n_steps, method=method, vectorized=vectorized)
+    trans = _chain(steps)
+    M = trans[-1]
+    n = M.shape[0]
+    names = tuple(ltp.state_names) if hasattr(ltp, "state_names") else tuple(
+        f"x{i}" for i in range(n)
+    )
+    mu, V = np.linalg.eig(M)
+    order = _sort_multipliers(mu)
+    mu, V = mu[order], V[:, order]
+    with np.errstate(divide="ignore"):
+        expo = np.log(mu.astype(complex)) / T
+
+    found: list[NeutralMultiplier] = []
+    if neutral is not None:
+        items: list[tuple[str, Any]]
+        if isinstance(neutral, Mapping):
+            items = list(neutral.items())
+        else:
+            items = [(str(s), str(s)) for s in neutral]
+        assigned: set[int] = set()
+        E = M - np.eye(n)
+        for name, spec in items:
+            if isinstance(spec, str):
+                if spec not in names:
+                    raise ModelError(f"neutral direction {name!r}: no state named {spec!r}")
+                d = np.zeros(n)
+                d[names.index(spec)] = 1.0
+            else:
+                d = np.asarray(spec, dtype=float).reshape(-1)
+                if d.shape != (n,) or not np.any(d):
+                    raise ModelError(f"neutral direction {name!r} must be a nonzero ({n},)")
+            dn = float(np.linalg.norm(d))
+            r = d.copy()
+            residuals = []
+            for _ in range(len(items)):
+                r = E @ r
+                residuals.append(float(np.linalg.norm(r)) / dn)
+            ok = [k + 1 for k, res in enumerate(residuals) if res <= neutral_tol]
+            free = [i for i in range(n) if i not in assigned]
+            if not ok or not free:
+                warnings.warn(
+                    f"expected neutral direction {name!r} is not neutral: "
+                    f"|(M - I)^k d|/|d| = {[f'{x:.3g}' for x in residuals]} "
+                    f"(tolerance {neutral_tol:g})",
+                    OrnithopterWarning,
+                    stacklevel=2,
+                )
+                continue
+            i = min(free, key=lambda i: abs(mu[i] - 1.0))
+            assigned.add(i)
+            found.append(NeutralMultiplier(name, i, complex(mu[i]), residuals[0], ok[0]))
+    skip = {f.index for f in found}
+    rest = [abs(mu[i]) for i in range(n) if i not in skip]
+    rho = float(max(rest)) if rest else 0.0
+    times = t0 + np.arange(n_steps + 1) * (T / n_steps)
+    for arr in (times, trans, mu, V, expo):
+        arr.setflags(write=False)
+    return FloquetResult(
+        period=T,
+        t0=float(t0),
+        times=times,
+        transitions=trans,
+        monodromy=trans[-1],
+        multipliers=mu,
+        eigenvectors=V,
+        exponents=expo,
+        neutral=tuple(found),
+        stable=bool(rho < 1.0),
+        spectral_radius=rho,
+        state_names=names,
+        method=method,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class FloquetLyapunov:
+    """Floquet–Lyapunov factorisation Φ(t, t0) = P(t) e^{R (t − t0)}, P periodic.
+
+    Attributes
+    ----------
+    R : ndarray, shape (n, n)
+        Constant matrix (real when ``real``); e^{R T_P} = M^{T_P / T}.
+    factor_period : float
+        Period T_P of P: T, or 2T when a real R needs it (a real negative multiplier).
+    times : ndarray, shape (k,)
+        Grid over [t0, t0 + T_P] [s].
+    P : ndarray, shape (k, n, n)
+        P(t) on ``times``; P(t0) = P(t0 + T_P) = I.
+    real : bool
+        Whether R and P are real.
+
+    Notes
+    -----
+    With z = P(t)⁻¹ x the system becomes ż = R z (Lyapunov reducibility; Yakubovich &
+    Starzhinskii 1975, ch. II §2). A nonsingular real M has a real logarithm iff every
+    Jordan block of a real negative eigenvalue occurs an even number of times (Culver,
+    Proc. AMS 17, 1966); M² has no real negative eigenvalue unless M has purely imaginary
+    multipliers, in which case R is returned complex.
+    """
+
+    R: NDArray[Any]
+    factor_period: float
+    times: NDArray[np.float64]
+    P: NDArray[Any]
+    real: bool
+
+
+def floquet_lyapunov(result: FloquetResult, *, real: bool = True) -> FloquetLyapunov:
+    """Floquet–Lyapunov factorisation Φ(t) = P(t) e^{R t} of a Floquet result.
+
+    Parameters
+    ----------
+    result : FloquetResult
+        From :func:`floquet`.
+    real : bool
+        Ask for a real R: R = log(M)/T when M has no real negative multiplier, else
+        R = log(M²)/(2T) with P of period 2T (SPEC §7). With ``real=False``,
+        R = log(M)/T on the principal branch (complex in general), P of period T.
+
+    Returns
+    -------
+    FloquetLyapunov
+    """
+    M = np.asarray(result.monodromy)
+    T = result.period
+    mu = result.multipliers
+    if np.min(np.abs(mu)) < 1e-300 or np.linalg.cond(M) > 1e14:
+        raise ModelError(
+            f"monodromy is singular (condition number {np.linalg.cond(M):.3g}); "
+            "no logarithm exists"
+        )
+    tiny = 1e-10 * max(1.0, float(np.max(np.abs(mu))))
+    negative = np.any((np.abs(mu.imag) <= tiny) & (mu.real < 0))
+    trans = np.asarray(result.transitions)
+    times = np.asarray(result.times)
+    if real and negative:
+        TP = 2.0 * T
+        L = sla.logm(M @ M)
+        trans2 = np.concatenate([trans, trans[1:] @ M])
+        times2 = np.concatenate([times, times[1:] + T])
+    else:
+        TP = T
+        L = sla.logm(M)
+        trans2, times2 = trans, times
+    L = np.asarray(L)
+    is_real = False
+    if real and np.max(np.abs(L.imag)) <= 1e-9 * max(1.0, float(np.max(np.abs(L)))):
+        L = L.real
+        is_real = True
+    R = L / TP
+    tau = times2 - times2[0]
+    P = trans2 @ sla.expm(-R[None, :, :] * tau[:, None, None])
+    P.setflags(write=False)
+    R.setflags(write=False)
+    times2.setflags(write=False)
+    return FloquetLyapunov(R=R, factor_period=TP, times=times2, P=P, real=is_real)
