@@ -30,7 +30,7 @@ def test_doublet_and_3211_shapes():
     lengths = np.diff(t[edges + 1])
     np.testing.assert_allclose(lengths, [0.9, 0.6, 0.3, 0.3], atol=2e-3)
     assert list(np.sign(v[edges[:-1] + 1])) == [1, -1, 1, -1]
-    np.testing.assert_array_equal(Input3211(1.0, 0.3, 0.5)([0.6, 1.5, 1.7, 1.95, 2.5]),
+    np.testing.assert_array_equal(Input3211(1.0, 0.3, 0.5)([0.6, 1.5, 2.1, 2.4, 2.7]),
                                   [1.0, -1.0, 1.0, -1.0, 0.0])
     assert abs(np.sum(v) * 0.001 - 0.3) < 3e-3  # +3 -2 +1 -1 = +1 unit of area
     with pytest.raises(ModelError):
