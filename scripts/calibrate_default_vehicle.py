@@ -1,0 +1,533 @@
+#!/usr/bin/env python
+"""Calibrate the embedded default vehicle (src/ornithopter/vehicle/data/slowhawk2.toml).
+
+This script is the single owner of the default vehicle's unknown numbers (the values
+tagged ``[cal]`` in the file). It
+
+1. builds every body's mass properties from a component estimate of a Slow Hawk II-class
+   airframe (carbon-tube spars, rip-stop sail, motor + gearbox, 2S LiPo, avionics,
+   servos, tail boom and plate), using closed-form rigid-body elements (rods, boxes,
+   triangular plates: Meriam & Kraige, *Engineering Mechanics: Dynamics*, app. B;
+   the triangle second moment A/12 (sum v v^T + s s^T), s = sum v: Eberly, "Polyhedral
+   Mass Properties", 2002);
+2. solves for the two free design figures (wing mass and stroke amplitude) so that over
+   one stroke of the default wing motion the composite-CoM excursion and the largest
+   diagonal inertia change hit the book's figures (SPEC.md section 2: 0.03 m and 53.6 %),
+   with the mass properties computed by ``MultibodySystem(veh).mass_properties(p)``;
+3. places the fuselage origin (the reference point) at the composite CoM with the wings
+   at the mean stroke angle and the tail neutral (DESIGN.md);
+4. rewrites the ``[cal]`` values of the TOML file in place (comments and every section
+   it does not own are kept byte for byte; atomic write).
+
+Usage::
+
+    .venv/bin/python scripts/calibrate_default_vehicle.py           # rewrite the file
+    .venv/bin/python scripts/calibrate_default_vehicle.py --check   # verify, no write
+
+Later issues add flight-dynamic targets (pitch-rate and heave-acceleration amplitudes):
+add a function to ``TARGETS`` and a design variable to ``DESIGN_VARIABLES``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ornithopter.rotations import quat_from_axis_angle, quat_to_dcm
+from ornithopter.vehicle import Vehicle, vehicle_from_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+TOML_PATH = ROOT / "src" / "ornithopter" / "vehicle" / "data" / "slowhawk2.toml"
+
+# ----------------------------------------------------------------------------- targets
+#: SPEC.md section 2, each to be met within +-20 %.
+TARGET_COM_EXCURSION = 0.03  # [m] [book]
+TARGET_INERTIA_CHANGE = 0.536  # [-] [book]
+TOTAL_MASS = 0.45  # [kg] [trans]
+TOLERANCE = 0.20
+N_PHASE = 240  # stroke samples (even: includes the extremes of a pure cosine stroke)
+
+# ----------------------------------------------------------------------------- geometry
+# All [est] unless tagged; metres, in the "build frame": origin midway between the two
+# wing hinges, FRD axes. The reference shift to the composite CoM is applied at the end.
+SEMI_SPAN_WING = 0.60  # hinge to tip [m]: 2 (0.01 + 0.60) = 1.22 m span [book]
+HINGE_Y = 0.01  # wing hinge offset from the centre line [m]
+ROOT_CHORD = 0.40  # [m]  trapezoid with a straight leading edge:
+TIP_CHORD = 0.10  # [m]  area 2 * 0.25 * 0.60 = 0.30 m^2 [trans], MAC 0.28 m (0.29 [trans])
+WING_FRACTIONS = {  # share of the wing mass by component [est]
+    "leading_edge_spar": 0.30,  # 4 mm carbon tube along the leading edge
+    "diagonal_spar": 0.17,  # 3 mm carbon tube from the root's aft end to near the tip
+    "sail": 0.40,  # rip-stop polyester with hems and reinforcements
+    "root_fitting": 0.13,  # hinge fitting and crank rod end
+}
+LE_SPAR_RADIUS = 0.002  # [m]
+DIAG_SPAR_RADIUS = 0.0015  # [m]
+DIAG_SPAR = ((-0.30, 0.02), (-0.02, SEMI_SPAN_WING))  # (x, y) ends in the wing frame [m]
+ROOT_FITTING = ((-0.01, 0.02, 0.0), (0.03, 0.02, 0.015))  # centre, box size [m]
+
+TAIL_HINGE_X = -0.35  # tail hinge at the end of the boom [m]
+TAIL_SPAN = 0.20  # [m] [trans]
+TAIL_CHORD = 0.20  # [m] [trans]; area 0.04 m^2 [trans]
+TAIL_MASS = 0.010  # [kg]: 0.6 of it sail, 0.4 a carbon frame along the root chord
+TAIL_FRAME_RADIUS = 0.0015  # [m]
+
+#: fuselage components: name -> (mass [kg], centre [m], box size [m]) in the build frame
+FUSELAGE_PARTS: dict[str, tuple[float, tuple[float, float, float], tuple[float, float, float]]]
+FUSELAGE_PARTS = {
+    "motor_gearbox_crank": (0.080, (0.05, 0.0, 0.03), (0.06, 0.035, 0.04)),
+    "battery_2s_lipo": (0.055, (0.08, 0.0, 0.07), (0.07, 0.03, 0.02)),
+    "avionics_imu_logger_radio": (0.045, (-0.03, 0.0, 0.06), (0.06, 0.04, 0.02)),
+    "tail_servos": (0.018, (-0.12, 0.0, 0.03), (0.04, 0.03, 0.02)),
+}
+TAIL_BOOM = (0.012, (-0.10, 0.0, 0.02), (TAIL_HINGE_X, 0.0, 0.0), 0.004)  # m, ends, radius
+#: the airframe keel (rest of the fuselage mass: frame, hardware, wiring), a rod [m]
+KEEL = ((0.15, 0.0, 0.05), (-0.12, 0.0, 0.04), 0.006)
+
+#: Design variables solved for: name -> (initial guess, lower, upper bound)
+DESIGN_VARIABLES: dict[str, tuple[float, float, float]] = {
+    "wing_mass": (0.026, 0.015, 0.045),  # [kg] per wing (Slow-Hawk class: 20-35 g)
+    "stroke_amplitude": (0.6, 0.3, 0.9),  # [rad]
+}
+STROKE_MEAN = 0.25  # mean dihedral [rad] (the stroke sweeps further up than down)
+
+
+# ----------------------------------------------------------------------------- elements
+@dataclass(frozen=True)
+class MassElement:
+    """Mass [kg], CoM (3,) [m] and inertia about the CoM (3, 3) [kg m^2] in one frame."""
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+def rod(mass: float, a, b, radius: float) -> MassElement:
+    """Thin-walled tube from ``a`` to ``b``: I = m r^2 axially, m (r^2/2 + L^2/12) across."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    length = float(np.linalg.norm(b - a))
+    u = (b - a) / length
+    across = mass * (radius**2 / 2 + length**2 / 12)
+    axial = mass * radius**2
+    inertia = across * (np.eye(3) - np.outer(u, u)) + axial * np.outer(u, u)
+    return MassElement(mass, 0.5 * (a + b), inertia)
+
+
+def box(mass: float, centre, size) -> MassElement:
+    """Solid cuboid with edges along the axes: I_xx = m (b^2 + c^2) / 12, ..."""
+    a, b, c = size
+    return MassElement(mass, np.asarray(centre, float),
+                       mass / 12 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b]))
+
+
+def plate_triangle(density: float, vertices) -> MassElement:
+    """Uniform thin triangle of areal ``density`` [kg/m^2], vertices (3, 3) [m]."""
+    v = np.asarray(vertices, float)
+    area = 0.5 * float(np.linalg.norm(np.cross(v[1] - v[0], v[2] - v[0])))
+    mass = density * area
+    s = v.sum(axis=0)
+    second = density * area / 12 * (sum(np.outer(x, x) for x in v) + np.outer(s, s))
+    com = s / 3
+    J = second - mass * np.outer(com, com)  # second moment about the CoM
+    return MassElement(mass, com, np.trace(J) * np.eye(3) - J)
+
+
+def combine(parts: list[MassElement]) -> MassElement:
+    """Composite by the parallel-axis theorem."""
+    mass = sum(p.mass for p in parts)
+    com = sum(p.mass * p.com for p in parts) / mass
+    inertia = np.zeros((3, 3))
+    for p in parts:
+        d = p.com - com
+        inertia += p.inertia + p.mass * (d @ d * np.eye(3) - np.outer(d, d))
+    return MassElement(mass, com, 0.5 * (inertia + inertia.T))
+
+
+def mirror_y(e: MassElement) -> MassElement:
+    """Mirror image in the x-z plane (left wing from the right)."""
+    M = np.diag([1.0, -1.0, 1.0])
+    return MassElement(e.mass, M @ e.com, M @ e.inertia @ M)
+
+
+# ----------------------------------------------------------------------------- bodies
+def wing_right(wing_mass: float) -> MassElement:
+    """The right wing in its own frame (origin at the hinge, leading edge along +y)."""
+    f = WING_FRACTIONS
+    b, cr, ct = SEMI_SPAN_WING, ROOT_CHORD, TIP_CHORD
+    sail_density = f["sail"] * wing_mass / (0.5 * (cr + ct) * b)
+    (dx0, dy0), (dx1, dy1) = DIAG_SPAR
+    centre, size = ROOT_FITTING
+    parts = [
+        rod(f["leading_edge_spar"] * wing_mass, (0, 0, 0), (0, b, 0), LE_SPAR_RADIUS),
+        rod(f["diagonal_spar"] * wing_mass, (dx0, dy0, 0), (dx1, dy1, 0), DIAG_SPAR_RADIUS),
+        box(f["root_fitting"] * wing_mass, centre, size),
+        plate_triangle(sail_density, [(0, 0, 0), (-cr, 0, 0), (-ct, b, 0)]),
+        plate_triangle(sail_density, [(0, 0, 0), (-ct, b, 0), (0, b, 0)]),
+    ]
+    return combine(parts)
+
+
+def tail_plate() -> MassElement:
+    """The tail in its own frame (origin at the hinge, plate aft of it)."""
+    c, s = TAIL_CHORD, TAIL_SPAN
+    density = 0.6 * TAIL_MASS / (c * s)
+    corners = [(0, -s / 2, 0), (-c, -s / 2, 0), (-c, s / 2, 0), (0, s / 2, 0)]
+    return combine([
+        plate_triangle(density, [corners[0], corners[1], corners[2]]),
+        plate_triangle(density, [corners[0], corners[2], corners[3]]),
+        rod(0.4 * TAIL_MASS, (0, 0, 0), (-c, 0, 0), TAIL_FRAME_RADIUS),
+    ])
+
+
+def fuselage(fuselage_mass: float) -> MassElement:
+    """The fuselage in the build frame; the keel takes the mass not itemised."""
+    parts = [box(m, c, s) for m, c, s in FUSELAGE_PARTS.values()]
+    m, a, b, r = TAIL_BOOM
+    parts.append(rod(m, a, b, r))
+    rest = fuselage_mass - sum(p.mass for p in parts)
+    if rest <= 0:
+        raise ValueError(f"the fuselage components exceed the fuselage mass by {-rest:.4f} kg")
+    a, b, r = KEEL
+    parts.append(rod(rest, a, b, r))
+    return combine(parts)
+
+
+# ----------------------------------------------------------------------------- values
+def _r(x: float, digits: int = 7) -> float:
+    return float(f"{x:.{digits}g}")
+
+
+def _rv(v, *, decimals: int | None = None) -> list:
+    """Round to ``decimals``, or to 7 significant digits of the largest element (so that
+    rounding noise such as 1e-22 next to 1e-5 becomes 0)."""
+    arr = np.asarray(v, float)
+    if decimals is None:
+        scale = float(np.abs(arr).max())
+        decimals = 6 - math.floor(math.log10(scale)) if scale > 0 else 0
+    return (np.round(arr, decimals) + 0.0).tolist()  # + 0.0 turns -0.0 into 0.0
+
+
+def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0)) -> dict[str, object]:
+    """The ``[cal]`` values of the TOML for design variables ``x``, frame shifted by com_shift.
+
+    Masses and inertias are rounded to 7 significant digits, positions to 1e-7 m; the
+    fuselage mass is what the rounded others leave of the total, so the total is exact.
+    """
+    wm = _r(x["wing_mass"])
+    tail_m = _r(TAIL_MASS)
+    fus_m = _r(TOTAL_MASS - 2 * wm - tail_m, 9)
+    right = wing_right(wm)
+    left = mirror_y(right)
+    tail = tail_plate()
+    fus = fuselage(fus_m)
+    shift = np.asarray(com_shift, float)
+    hinge = np.array([0.0, HINGE_Y, 0.0])
+    pos = 7
+    return {
+        "stroke.amplitude": _r(x["stroke_amplitude"], 6),
+        "stroke.mean": STROKE_MEAN,
+        "bodies[0].mass": fus_m,
+        "bodies[0].com": _rv(fus.com - shift, decimals=pos),
+        "bodies[0].inertia": _rv(fus.inertia),
+        "bodies[1].mass": wm,
+        "bodies[1].com": _rv(right.com, decimals=pos),
+        "bodies[1].inertia": _rv(right.inertia),
+        "bodies[1].joint.origin": _rv(hinge - shift, decimals=pos),
+        "bodies[2].mass": wm,
+        "bodies[2].com": _rv(left.com, decimals=pos),
+        "bodies[2].inertia": _rv(left.inertia),
+        "bodies[2].joint.origin": _rv(np.array([0.0, -HINGE_Y, 0.0]) - shift, decimals=pos),
+        "bodies[3].joint.origin": _rv(np.array([TAIL_HINGE_X, 0.0, 0.0]) - shift,
+                                      decimals=pos),
+        "bodies[4].mass": tail_m,
+        "bodies[4].com": _rv(tail.com, decimals=pos),
+        "bodies[4].inertia": _rv(tail.inertia),
+    }
+
+
+# ----------------------------------------------------------------------------- TOML
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.]+)\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(r"^(\s*)([A-Za-z0-9_]+)(\s*=\s*)(.*)$")
+
+
+def _format(value: object) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_format(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _split_comment(rest: str) -> tuple[str, str]:
+    """Split ``value  # comment`` (values here hold no strings, so '#' starts the comment)."""
+    i = rest.find("#")
+    if i < 0:
+        return rest.rstrip(), ""
+    value = rest[:i]
+    return value.rstrip(), rest[len(value.rstrip()):]
+
+
+def rewrite_toml(text: str, values: Mapping[str, object]) -> str:
+    """Replace the values of the ``[cal]``-tagged keys in ``text``, keeping all else.
+
+    Only keys in [stroke], [[bodies]] and [bodies.joint] are touched; every ``[cal]`` line
+    there must have a value in ``values`` and every value must find its line.
+    """
+    out = []
+    ctx: str | None = None
+    n_body = -1
+    done = set()
+    for line in text.splitlines(keepends=True):
+        body = line.rstrip("\n")
+        head = _HEADER.match(body)
+        if head:
+            name = head.group(2)
+            if head.group(1) == "[[" and name == "bodies":
+                n_body += 1
+                ctx = f"bodies[{n_body}]"
+            elif name == "bodies.joint":
+                ctx = f"bodies[{n_body}].joint"
+            elif name == "stroke":
+                ctx = "stroke"
+            else:
+                ctx = None  # sections this script does not own
+            out.append(line)
+            continue
+        key = _KEY.match(body)
+        if ctx is not None and key and "[cal]" in body:
+            path = f"{ctx}.{key.group(2)}"
+            value, comment = _split_comment(key.group(4))
+            if value.count("[") != value.count("]"):
+                raise ValueError(f"{path}: a [cal] value must be on one line")
+            if path not in values:
+                raise ValueError(f"{path} is tagged [cal] but the script has no value for it")
+            new = f"{key.group(1)}{key.group(2)}{key.group(3)}{_format(values[path])}{comment}"
+            out.append(new + ("\n" if line.endswith("\n") else ""))
+            done.add(path)
+            continue
+        out.append(line)
+    missing = sorted(set(values) - done)
+    if missing:
+        raise ValueError(f"no [cal]-tagged line for {', '.join(missing)}")
+    return "".join(out)
+
+
+def vehicle_from_text(text: str) -> Vehicle:
+    """Parse and validate vehicle TOML text (as the library's loader does)."""
+    import tomllib
+
+    return vehicle_from_dict(tomllib.loads(text), source=str(TOML_PATH))
+
+
+# ----------------------------------------------------------------------------- analysis
+@dataclass(frozen=True)
+class StrokeMassVariation:
+    """Composite mass properties over one stroke of the default wing motion.
+
+    Attributes
+    ----------
+    phase : ndarray (n,)
+        Stroke phase [-].
+    com : ndarray (n, 3)
+        Composite CoM in fuselage axes [m].
+    inertia_diagonal : ndarray (n, 3)
+        Diagonal of the composite inertia about the composite CoM, fuselage axes [kg m^2].
+    com_excursion : float
+        Largest distance between CoM positions [m] (SPEC.md section 2).
+    inertia_change : ndarray (3,)
+        (max - min) / min of each diagonal moment [-]; the figure is its maximum.
+    """
+
+    phase: np.ndarray
+    com: np.ndarray
+    inertia_diagonal: np.ndarray
+    com_excursion: float
+    inertia_change: np.ndarray
+
+
+def _mass_properties_function(veh: Vehicle) -> Callable[[np.ndarray], tuple]:
+    """(mass, com, inertia) at generalized positions p, from the multibody library."""
+    from ornithopter.multibody import MultibodySystem
+
+    system = MultibodySystem(veh)
+
+    def props(p: np.ndarray) -> tuple:
+        mp = system.mass_properties(p)
+        return mp.mass, np.asarray(mp.com), np.asarray(mp.inertia)
+
+    return props
+
+
+def generalized_positions(veh: Vehicle, phase: float) -> np.ndarray:
+    """p = [r, q, theta] with the wings at the default stroke's ``phase``, tail neutral."""
+    p = np.zeros(7 + veh.n_joints)
+    p[3] = 1.0
+    angle = float(veh.stroke.angle(phase))
+    for role in ("wing_right", "wing_left"):
+        p[7 + veh.joint_index(role)] = angle
+    return p
+
+
+def mean_stroke_positions(veh: Vehicle) -> np.ndarray:
+    """p with the wings at the mean stroke angle (the reference configuration)."""
+    p = generalized_positions(veh, 0.0)
+    for role in ("wing_right", "wing_left"):
+        p[7 + veh.joint_index(role)] = veh.stroke.mean
+    return p
+
+
+def stroke_mass_variation(veh: Vehicle, *, n_phase: int = N_PHASE) -> StrokeMassVariation:
+    """Composite CoM excursion and inertia change over one stroke (SPEC.md section 2)."""
+    props = _mass_properties_function(veh)
+    phase = np.arange(n_phase) / n_phase
+    com = np.empty((n_phase, 3))
+    diag = np.empty((n_phase, 3))
+    for k, s in enumerate(phase):
+        _, c, inertia = props(generalized_positions(veh, s))
+        com[k] = c
+        diag[k] = np.diag(inertia)
+    dist = np.linalg.norm(com[:, None, :] - com[None, :, :], axis=-1)
+    change = (diag.max(axis=0) - diag.min(axis=0)) / diag.min(axis=0)
+    return StrokeMassVariation(phase, com, diag, float(dist.max()), change)
+
+
+def fk_mass_properties(veh: Vehicle, theta: np.ndarray) -> MassElement:
+    """Independent forward kinematics (Rot(axis, theta) @ rotation, DESIGN.md) for checks."""
+    R = [np.eye(3)]
+    o = [np.zeros(3)]
+    for i, b in enumerate(veh.bodies[1:], start=1):
+        j = b.joint
+        Rj = quat_to_dcm(quat_from_axis_angle(j.axis, theta[i - 1])) @ j.rotation
+        R.append(R[b.parent] @ Rj)
+        o.append(o[b.parent] + R[b.parent] @ j.origin)
+    parts = [MassElement(b.mass, o[i] + R[i] @ b.com, R[i] @ b.inertia @ R[i].T)
+             for i, b in enumerate(veh.bodies) if b.mass > 0]
+    return combine(parts)
+
+
+# ----------------------------------------------------------------------------- calibrate
+@dataclass(frozen=True)
+class CalibrationResult:
+    """What the calibration chose and achieved."""
+
+    design: dict[str, float]
+    values: dict[str, object]
+    text: str
+    vehicle: Vehicle
+    variation: StrokeMassVariation
+    com_at_mean_stroke: np.ndarray
+
+
+def build(text: str, x: Mapping[str, float]) -> tuple[str, Vehicle, dict[str, object]]:
+    """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM."""
+    veh = vehicle_from_text(rewrite_toml(text, design_values(x)))
+    _, c, _ = _mass_properties_function(veh)(mean_stroke_positions(veh))
+    values = design_values(x, com_shift=c)
+    out = rewrite_toml(text, values)
+    return out, vehicle_from_text(out), values
+
+
+def residuals(variation: StrokeMassVariation) -> np.ndarray:
+    """Relative misses of the mass-property targets."""
+    return np.array([
+        variation.com_excursion / TARGET_COM_EXCURSION - 1.0,
+        variation.inertia_change.max() / TARGET_INERTIA_CHANGE - 1.0,
+    ])
+
+
+TARGETS: dict[str, Callable[[StrokeMassVariation], float]] = {
+    "com_excursion [m]": lambda v: v.com_excursion,
+    "inertia_change [-]": lambda v: float(v.inertia_change.max()),
+}
+
+
+def calibrate(text: str) -> CalibrationResult:
+    """Solve the design variables for the targets and return the rewritten text."""
+    names = list(DESIGN_VARIABLES)
+    x0 = np.array([DESIGN_VARIABLES[n][0] for n in names])
+    lo = np.array([DESIGN_VARIABLES[n][1] for n in names])
+    hi = np.array([DESIGN_VARIABLES[n][2] for n in names])
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        _, veh, _ = build(text, dict(zip(names, x)))
+        return residuals(stroke_mass_variation(veh, n_phase=60))
+
+    # the file rounds values to 6-7 digits: difference steps of 1e-4 (relative) see through it
+    sol = least_squares(fun, x0, bounds=(lo, hi), x_scale=x0, diff_step=1e-4, xtol=1e-8,
+                        ftol=1e-10)
+    if not sol.success or np.abs(sol.fun).max() > 1e-3:
+        print(f"warning: calibration residuals {sol.fun} ({sol.message})", file=sys.stderr)
+    design = {n: float(v) for n, v in zip(names, sol.x)}
+    out, veh, values = build(text, design)
+    variation = stroke_mass_variation(veh)
+    _, c, _ = _mass_properties_function(veh)(mean_stroke_positions(veh))
+    return CalibrationResult(design, values, out, veh, variation, c)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and os.replace."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def report(result: CalibrationResult) -> str:
+    v = result.variation
+    lines = ["design:"]
+    lines += [f"  {k} = {x:.6g}" for k, x in result.design.items()]
+    lines.append("targets (achieved / target, +-20 %):")
+    lines.append(f"  CoM excursion   {v.com_excursion:.4f} m / {TARGET_COM_EXCURSION} m")
+    lines.append(f"  inertia change  {v.inertia_change.max():.4f} / {TARGET_INERTIA_CHANGE}"
+                 f"  (x, y, z: {', '.join(f'{c:.3f}' for c in v.inertia_change)})")
+    lines.append(f"  total mass      {result.vehicle.total_mass:.6f} kg / {TOTAL_MASS} kg")
+    lines.append("  CoM at mean stroke " + " ".join(f"{c:+.2e}" for c in
+                                                   result.com_at_mean_stroke) + " m")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--check", action="store_true",
+                        help="verify that the file is calibrated; do not write")
+    parser.add_argument("--file", type=Path, default=TOML_PATH, help="vehicle TOML to rewrite")
+    args = parser.parse_args(argv)
+    text = args.file.read_text(encoding="utf-8")
+    result = calibrate(text)
+    print(report(result))
+    ok = bool(np.all(np.abs(residuals(result.variation)) <= TOLERANCE))
+    if not ok:
+        print("error: targets not met", file=sys.stderr)
+        return 1
+    if args.check:
+        if result.text != text:
+            print("error: the file differs from the calibration (re-run without --check)",
+                  file=sys.stderr)
+            return 1
+        print("file is calibrated")
+        return 0
+    if result.text != text:
+        write_atomic(args.file, result.text)
+        print(f"rewrote {args.file}")
+    else:
+        print("file already calibrated")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
