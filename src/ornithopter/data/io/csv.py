@@ -12,9 +12,11 @@ Values are written with Python's shortest round-trip representation (``repr``), 
 reading a written file gives back the same float64 bits; NaN ("not sampled") is written
 as an empty field. The reader accepts foreign CSV files too: any delimiter among ``,``
 ``;`` tab, header fields with or without ``[unit]``, leading ``#`` comment lines, and
-a truncated last line (a logger that lost power), which is dropped with a
+a truncated last line (a logger that lost power: too few fields, a field that is not a
+number, or no final newline after a trailing delimiter), which is dropped with a
 :class:`~ornithopter.errors.LogWarning`; trailing NUL bytes (unwritten SD-card blocks)
-are ignored.
+are ignored. A number cut short without a final newline (``1.23`` of ``1.234``) cannot
+be told from a complete one and is kept.
 """
 
 from __future__ import annotations
@@ -130,7 +132,9 @@ def read_csv(path: str | Path) -> RawTable:
     ncol = len(names)
     if data_lines:
         last = data_lines[-1]
-        if not _line_ok(last, delim, ncol):
+        # without a final newline, a last line ending in a delimiter was cut after it
+        cut = not ends_with_newline and last.rstrip().endswith(delim)
+        if cut or not _line_ok(last, delim, ncol):
             warnings.warn(
                 f"{src}, line {first_data + len(data_lines) - 1}: truncated last line dropped "
                 f"({'no final newline, ' if not ends_with_newline else ''}"
@@ -167,14 +171,19 @@ def _parse_rows(lines: list[str], delim: str, ncol: int, src: str, first: int) -
         return np.empty((0, ncol))
     import pandas as pd
 
+    # pandas >= 3 parses floats exactly by default (and deprecates the option)
+    exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    counts = np.fromiter((line.count(delim) for line in lines), dtype=np.int64, count=len(lines))
     try:
+        if (counts != ncol - 1).any():
+            raise ValueError("field count")
         df = pd.read_csv(
             io.StringIO("\n".join(lines)),
             sep=delim,
             header=None,
             names=list(range(ncol)),
             dtype=np.float64,
-            float_precision="round_trip",
+            **exact,
             skip_blank_lines=False,
             na_values=[""],
             keep_default_na=False,
