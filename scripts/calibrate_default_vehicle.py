@@ -10,7 +10,7 @@ tagged ``[cal]`` in the file). It
    triangular plates: Meriam & Kraige, *Engineering Mechanics: Dynamics*, app. B;
    the triangle second moment A/12 (sum v v^T + s s^T), s = sum v: Eberly, "Polyhedral
    Mass Properties", 2002);
-2. solves for the two free design figures (wing mass and stroke amplitude) so that over
+2. solves for the two free design figures (stroke amplitude and mean dihedral) so that over
    one stroke of the default wing motion the composite-CoM excursion and the largest
    diagonal inertia change hit the book's figures (SPEC.md section 2: 0.03 m and 53.6 %),
    with the mass properties computed by ``MultibodySystem(veh).mass_properties(p)``;
@@ -62,18 +62,32 @@ N_PHASE = 240  # stroke samples (even: includes the extremes of a pure cosine st
 # wing hinges, FRD axes. The reference shift to the composite CoM is applied at the end.
 SEMI_SPAN_WING = 0.60  # hinge to tip [m]: 2 (0.01 + 0.60) = 1.22 m span [book]
 HINGE_Y = 0.01  # wing hinge offset from the centre line [m]
-ROOT_CHORD = 0.40  # [m]  trapezoid with a straight leading edge:
-TIP_CHORD = 0.10  # [m]  area 2 * 0.25 * 0.60 = 0.30 m^2 [trans], MAC 0.28 m (0.29 [trans])
+
+
+@dataclass(frozen=True)
+class Planform:
+    """Sail planform of the right wing in its frame: leading-edge points (x, y) [m] of root
+    and tip, chords [m] measured aft (-x). Taken from the strip-wing surface of the file
+    when it has one (the aero model's geometry), else the default below."""
+
+    root: tuple[float, float]
+    tip: tuple[float, float]
+    chord_root: float
+    chord_tip: float
+
+
+#: default planform [est]: trapezoid, area 0.15 m^2 per wing (0.30 m^2 [trans])
+DEFAULT_PLANFORM = Planform((0.0, 0.0), (0.0, SEMI_SPAN_WING), 0.40, 0.10)
 WING_FRACTIONS = {  # share of the wing mass by component [est]
     "leading_edge_spar": 0.30,  # 4 mm carbon tube along the leading edge
-    "diagonal_spar": 0.17,  # 3 mm carbon tube from the root's aft end to near the tip
+    "diagonal_spar": 0.17,  # 3 mm carbon tube from the root's aft part to near the tip
     "sail": 0.40,  # rip-stop polyester with hems and reinforcements
     "root_fitting": 0.13,  # hinge fitting and crank rod end
 }
 LE_SPAR_RADIUS = 0.002  # [m]
 DIAG_SPAR_RADIUS = 0.0015  # [m]
-DIAG_SPAR = ((-0.30, 0.02), (-0.02, SEMI_SPAN_WING))  # (x, y) ends in the wing frame [m]
-ROOT_FITTING = ((-0.01, 0.02, 0.0), (0.03, 0.02, 0.015))  # centre, box size [m]
+DIAG_SPAR_ROOT = 0.75  # the diagonal spar starts 3/4 chord aft of the root leading edge
+ROOT_FITTING = ((-0.01, 0.02, 0.0), (0.03, 0.02, 0.015))  # centre rel. root LE, size [m]
 
 TAIL_HINGE_X = -0.35  # tail hinge at the end of the boom [m]
 TAIL_SPAN = 0.20  # [m] [trans]
@@ -95,10 +109,10 @@ KEEL = ((0.15, 0.0, 0.05), (-0.12, 0.0, 0.04), 0.006)
 
 #: Design variables solved for: name -> (initial guess, lower, upper bound)
 DESIGN_VARIABLES: dict[str, tuple[float, float, float]] = {
-    "wing_mass": (0.026, 0.015, 0.045),  # [kg] per wing (Slow-Hawk class: 20-35 g)
-    "stroke_amplitude": (0.6, 0.3, 0.9),  # [rad]
+    "stroke_amplitude": (0.5, 0.3, 0.9),  # [rad] (Slow-Hawk class: +-20 to +-50 deg)
+    "stroke_mean": (0.15, -0.1, 0.4),  # mean dihedral [rad]
 }
-STROKE_MEAN = 0.25  # mean dihedral [rad] (the stroke sweeps further up than down)
+WING_MASS = 0.030  # per wing [kg]: 4 mm + 3 mm carbon tubes, 0.15 m^2 sail, fitting
 
 
 # ----------------------------------------------------------------------------- elements
@@ -159,21 +173,40 @@ def mirror_y(e: MassElement) -> MassElement:
 
 
 # ----------------------------------------------------------------------------- bodies
-def wing_right(wing_mass: float) -> MassElement:
+def wing_right(wing_mass: float, planform: Planform = DEFAULT_PLANFORM) -> MassElement:
     """The right wing in its own frame (origin at the hinge, leading edge along +y)."""
     f = WING_FRACTIONS
-    b, cr, ct = SEMI_SPAN_WING, ROOT_CHORD, TIP_CHORD
-    sail_density = f["sail"] * wing_mass / (0.5 * (cr + ct) * b)
-    (dx0, dy0), (dx1, dy1) = DIAG_SPAR
+    (xr, yr), (xt, yt) = planform.root, planform.tip
+    cr, ct = planform.chord_root, planform.chord_tip
+    le_root, le_tip = np.array([xr, yr, 0.0]), np.array([xt, yt, 0.0])
+    te_root, te_tip = le_root - [cr, 0, 0], le_tip - [ct, 0, 0]
+    sail_area = 0.5 * (cr + ct) * abs(yt - yr)
+    sail_density = f["sail"] * wing_mass / sail_area
     centre, size = ROOT_FITTING
     parts = [
-        rod(f["leading_edge_spar"] * wing_mass, (0, 0, 0), (0, b, 0), LE_SPAR_RADIUS),
-        rod(f["diagonal_spar"] * wing_mass, (dx0, dy0, 0), (dx1, dy1, 0), DIAG_SPAR_RADIUS),
-        box(f["root_fitting"] * wing_mass, centre, size),
-        plate_triangle(sail_density, [(0, 0, 0), (-cr, 0, 0), (-ct, b, 0)]),
-        plate_triangle(sail_density, [(0, 0, 0), (-ct, b, 0), (0, b, 0)]),
+        rod(f["leading_edge_spar"] * wing_mass, le_root, le_tip, LE_SPAR_RADIUS),
+        rod(f["diagonal_spar"] * wing_mass, le_root - [DIAG_SPAR_ROOT * cr, -0.02, 0],
+            le_tip - [0.2 * ct, 0, 0], DIAG_SPAR_RADIUS),
+        box(f["root_fitting"] * wing_mass, le_root + centre, size),
+        plate_triangle(sail_density, [le_root, te_root, te_tip]),
+        plate_triangle(sail_density, [le_root, te_tip, le_tip]),
     ]
     return combine(parts)
+
+
+def planform_from_text(text: str) -> Planform:
+    """The right wing's strip-wing surface planform in ``text``, or DEFAULT_PLANFORM."""
+    import tomllib
+
+    doc = tomllib.loads(text)
+    for surf in doc.get("surfaces", []):
+        if surf.get("kind") == "strip_wing" and surf.get("body") == "wing_right":
+            try:
+                return Planform(tuple(surf["root"][:2]), tuple(surf["tip"][:2]),
+                                float(surf["chord_root"]), float(surf["chord_tip"]))
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f"strip-wing surface {surf.get('name')!r}: {exc}") from None
+    return DEFAULT_PLANFORM
 
 
 def tail_plate() -> MassElement:
@@ -216,16 +249,17 @@ def _rv(v, *, decimals: int | None = None) -> list:
     return (np.round(arr, decimals) + 0.0).tolist()  # + 0.0 turns -0.0 into 0.0
 
 
-def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0)) -> dict[str, object]:
+def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
+                  planform: Planform = DEFAULT_PLANFORM) -> dict[str, object]:
     """The ``[cal]`` values of the TOML for design variables ``x``, frame shifted by com_shift.
 
     Masses and inertias are rounded to 7 significant digits, positions to 1e-7 m; the
     fuselage mass is what the rounded others leave of the total, so the total is exact.
     """
-    wm = _r(x["wing_mass"])
+    wm = _r(WING_MASS)
     tail_m = _r(TAIL_MASS)
     fus_m = _r(TOTAL_MASS - 2 * wm - tail_m, 9)
-    right = wing_right(wm)
+    right = wing_right(wm, planform)
     left = mirror_y(right)
     tail = tail_plate()
     fus = fuselage(fus_m)
@@ -234,7 +268,7 @@ def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0)) -> dict[
     pos = 7
     return {
         "stroke.amplitude": _r(x["stroke_amplitude"], 6),
-        "stroke.mean": STROKE_MEAN,
+        "stroke.mean": _r(x["stroke_mean"], 6),
         "bodies[0].mass": fus_m,
         "bodies[0].com": _rv(fus.com - shift, decimals=pos),
         "bodies[0].inertia": _rv(fus.inertia),
@@ -429,9 +463,10 @@ class CalibrationResult:
 
 def build(text: str, x: Mapping[str, float]) -> tuple[str, Vehicle, dict[str, object]]:
     """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM."""
-    veh = vehicle_from_text(rewrite_toml(text, design_values(x)))
+    planform = planform_from_text(text)
+    veh = vehicle_from_text(rewrite_toml(text, design_values(x, planform=planform)))
     _, c, _ = _mass_properties_function(veh)(mean_stroke_positions(veh))
-    values = design_values(x, com_shift=c)
+    values = design_values(x, com_shift=c, planform=planform)
     out = rewrite_toml(text, values)
     return out, vehicle_from_text(out), values
 

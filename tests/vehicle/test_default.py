@@ -146,6 +146,13 @@ def test_strip_wing_surfaces_span_the_book_span(veh):
         root = np.asarray(s.params["root"], float)
         tips_y.append(abs(j.origin[1] + tip[1]))
         area += 0.5 * (s.params["chord_root"] + s.params["chord_tip"]) * abs(tip[1] - root[1])
+        # the wing's mass (spars + sail) lies on its planform: the CoM is inside it
+        com = veh.bodies[s.body].com
+        f = (com[1] - root[1]) / (tip[1] - root[1])
+        assert 0.0 < f < 1.0
+        le = root[0] + f * (tip[0] - root[0])
+        chord = s.params["chord_root"] + f * (s.params["chord_tip"] - s.params["chord_root"])
+        assert le - chord <= com[0] <= le + 0.02  # + the hinge fitting ahead of the spar
     assert sum(tips_y) == pytest.approx(veh.reference["span"], rel=0.02)
     assert area == pytest.approx(veh.reference["area"], rel=0.05)
 
