@@ -12,6 +12,7 @@ import time
 
 _WARMERS: tuple[str, ...] = (
     "ornithopter.multibody",
+    "ornithopter.aero",
 )
 
 

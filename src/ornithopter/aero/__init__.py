@@ -8,7 +8,20 @@ tables from a :class:`~ornithopter.vehicle.Vehicle` and validate its parameters.
 
 from __future__ import annotations
 
+import numpy as _np
+
 from ornithopter.aero.atmosphere import Atmosphere, isa, isa_density_k, isa_k
+from ornithopter.aero.model import (
+    SURFACE_KINDS,
+    AeroLoads,
+    AeroModel,
+    AeroTables,
+    aero_wrenches_k,
+    build_aero,
+    validate_surfaces,
+    wind_in_bodies_k,
+)
+from ornithopter.aero.sections import SectionCoefficients, helmbold_slope, section_coefficients
 from ornithopter.aero.wind import (
     DrydenParameters,
     WindField,
@@ -21,16 +34,45 @@ from ornithopter.aero.wind import (
 )
 
 __all__ = [
+    "SURFACE_KINDS",
+    "AeroLoads",
+    "AeroModel",
+    "AeroTables",
     "Atmosphere",
     "DrydenParameters",
+    "SectionCoefficients",
     "WindField",
+    "aero_wrenches_k",
+    "build_aero",
     "constant_wind",
     "discrete_gust",
     "dryden_parameters",
     "dryden_psd",
     "dryden_turbulence",
+    "helmbold_slope",
     "isa",
     "isa_density_k",
     "isa_k",
+    "section_coefficients",
+    "validate_surfaces",
+    "warm",
     "wind_at_k",
+    "wind_in_bodies_k",
 ]
+
+
+def warm() -> None:
+    """Compile (and cache) the aero kernels with the argument types the flight model uses."""
+    from ornithopter.vehicle import load_vehicle
+
+    veh = load_vehicle()
+    n_b = len(veh.bodies)
+    for names in (None, [s.name for s in veh.surfaces]):
+        model = build_aero(veh, surfaces=names)
+        bv = _np.ones((n_b, 6))
+        wb = wind_in_bodies_k(_np.tile(_np.eye(3), (n_b, 1, 1)), _np.eye(3), _np.zeros(3))
+        aero_wrenches_k(model.tables, bv, wb, 1.2, 0.1, 0.2, 0.3)
+        model.loads(bv, rho=1.2, wind_b=wb)
+        model.added_mass(rho=1.2)
+    isa_k(0.0)
+    wind_at_k(0.0, 0.1, _np.zeros((3, 3)), 0.05)

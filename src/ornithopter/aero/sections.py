@@ -1,0 +1,159 @@
+"""Section (2-D strip) lift, drag and moment coefficients valid over the full +-180 deg.
+
+The model blends an attached-flow branch into a flat-plate (post-stall) branch with a
+smooth weight that depends on ``sin(alpha)**2``; every term is pi-periodic in alpha (or
+2 pi-periodic with the centre-of-pressure factor), so the curves are continuous through
++-90 deg and +-180 deg, and reversed flow (|alpha| near 180 deg, upstroke and inboard
+strips) behaves like attached flow with the trailing edge leading.
+
+Equations (alpha [rad] of the relative wind to the chord, positive nose-up)::
+
+    attached   C_L,a = (a / 2) sin 2(alpha - alpha_0)             (slope a at alpha_0)
+               C_D,a = C_D0 + k C_L,a**2                          (lift-dependent drag)
+    flat plate C_L,f = (C_D90 / 2) sin 2 alpha,  C_D,f = C_D0 + C_D90 sin**2 alpha
+               (normal-force plate: C_N = C_D90 sin alpha; Hoerner, "Fluid-Dynamic Drag",
+               1965, ch. 3; Dickinson, Lehmann & Sane, Science 284, 1999, fig. 3 fits of the
+               same sin 2 alpha / sin**2 alpha shape; Wang, Birch & Dickinson, JEB 207, 2004)
+    weight     sigma = S((|sin alpha| - sin(alpha_s - d)) / (sin(alpha_s + d) - sin(alpha_s - d)))
+               with the C1 smoothstep S(x) = 3x^2 - 2x^3 clipped to [0, 1]: exactly attached
+               for |alpha| < alpha_s - d (and within that of 180 deg), exactly flat plate
+               between alpha_s + d and 180 deg - alpha_s - d (a blend in the manner of
+               Beard & McLain, "Small Unmanned Aircraft", 2012, eq. 4.10, but written in
+               |sin alpha| so that it is pi-periodic and C1 everywhere)
+    C_L = (1 - sigma) C_L,a + sigma C_L,f,   C_D = (1 - sigma) C_D,a + sigma C_D,f
+    C_m,c/4 = (1 - sigma) C_m0 - C_N (x_cp - 1/4),  C_N = C_L cos alpha + C_D sin alpha,
+    x_cp / c = 1/2 - cos(alpha) / 4  (quarter chord in attached flow, mid-chord at 90 deg,
+    three-quarter chord in reversed flow; cf. the plate centre of pressure in Hoerner ch. 3
+    and Dickinson et al. 1999).
+
+The finite-span lift slope of a strip wing uses Helmbold's low-aspect-ratio formula
+(Helmbold 1942; Anderson, "Fundamentals of Aerodynamics", 6th ed., eq. 5.81)
+``a = a0 / (sqrt(1 + (a0 / (pi AR))**2) + a0 / (pi AR))``, which tends to the thin-airfoil
+value ``a0 = 2 pi`` (Anderson eq. 4.60) as AR -> infinity.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "N_SECTION",
+    "SectionCoefficients",
+    "helmbold_slope",
+    "section_coefficients",
+    "section_coefficients_k",
+]
+
+#: number of section parameters packed per strip: (a, alpha_0, C_D0, C_D90, alpha_s,
+#: d_alpha, C_m0, k)
+N_SECTION = 8
+
+
+@njit(cache=True)
+def section_coefficients_k(alpha: float, par: np.ndarray) -> tuple[float, float, float]:
+    """Compiled section coefficients (C_L, C_D, C_m about the quarter chord) at ``alpha``.
+
+    ``par`` = (a [1/rad], alpha_0 [rad], C_D0, C_D90, alpha_s [rad], d [rad], C_m0, k), with
+    0 < d < alpha_s and alpha_s + d < pi / 2.
+    """
+    a, a0, cd0, cd90, a_s, da, cm0, k = (par[0], par[1], par[2], par[3], par[4], par[5],
+                                         par[6], par[7])
+    s = math.sin(alpha)
+    s2 = s * s
+    lo = math.sin(a_s - da)
+    hi = math.sin(a_s + da)
+    x = (abs(s) - lo) / (hi - lo)
+    if x <= 0.0:
+        sigma = 0.0
+    elif x >= 1.0:
+        sigma = 1.0
+    else:
+        sigma = x * x * (3.0 - 2.0 * x)
+    cla = 0.5 * a * math.sin(2.0 * (alpha - a0))
+    cda = cd0 + k * cla * cla
+    clf = 0.5 * cd90 * math.sin(2.0 * alpha)
+    cdf = cd0 + cd90 * s2
+    cl = (1.0 - sigma) * cla + sigma * clf
+    cd = (1.0 - sigma) * cda + sigma * cdf
+    c = math.cos(alpha)
+    cn = cl * c + cd * s
+    cm = (1.0 - sigma) * cm0 - cn * 0.25 * (1.0 - c)
+    return cl, cd, cm
+
+
+@dataclass(frozen=True)
+class SectionCoefficients:
+    """Section coefficients at the angles asked for (arrays like ``alpha``)."""
+
+    alpha: np.ndarray
+    lift: np.ndarray
+    drag: np.ndarray
+    moment: np.ndarray
+
+
+def helmbold_slope(aspect_ratio: float, *, a0: float = 2.0 * np.pi) -> float:
+    """Finite-wing lift slope [1/rad] from the section slope ``a0`` (Helmbold; Anderson 5.81)."""
+    if not (np.isfinite(aspect_ratio) and aspect_ratio > 0):
+        raise ValueError(f"aspect_ratio must be positive, got {aspect_ratio}")
+    x = a0 / (np.pi * aspect_ratio)
+    return float(a0 / (np.sqrt(1.0 + x * x) + x))
+
+
+def section_coefficients(
+    alpha: float | np.ndarray,
+    *,
+    lift_slope: float = 2.0 * np.pi,
+    alpha_zero: float = 0.0,
+    cd0: float = 0.02,
+    cd90: float = 1.98,
+    alpha_stall: float = 0.26,
+    stall_width: float = 0.08,
+    cm0: float = 0.0,
+    k_drag: float = 0.0,
+) -> SectionCoefficients:
+    """Section lift, drag and quarter-chord moment coefficients over +-180 deg.
+
+    Parameters
+    ----------
+    alpha : float or array_like
+        Angle of attack [rad] (any value; the curves are periodic).
+    lift_slope : float
+        Attached-flow lift slope ``a`` [1/rad].
+    alpha_zero : float
+        Zero-lift angle [rad] (camber).
+    cd0 : float
+        Zero-lift (friction) drag coefficient [-].
+    cd90 : float
+        Flat-plate drag coefficient at 90 deg [-] (Hoerner: 1.98 for a 2-D plate).
+    alpha_stall : float
+        Angle [rad] at which the blend weight is 1/2.
+    stall_width : float
+        Half-width [rad] of the blend around ``alpha_stall`` (0 < width < alpha_stall).
+    cm0 : float
+        Attached-flow quarter-chord moment coefficient [-], positive nose-up.
+    k_drag : float
+        Lift-dependent drag factor ``k`` in ``C_D0 + k C_L**2`` [-].
+
+    Returns
+    -------
+    SectionCoefficients
+        ``lift``, ``drag`` and ``moment`` (about the quarter chord, nose-up positive).
+
+    Notes
+    -----
+    Equations and sources in the module docstring.
+    """
+    if not (0.0 < stall_width < alpha_stall and alpha_stall + stall_width < np.pi / 2):
+        raise ValueError("need 0 < stall_width < alpha_stall and alpha_stall + stall_width "
+                         "< pi/2")
+    al = np.asarray(alpha, dtype=float)
+    par = np.array([lift_slope, alpha_zero, cd0, cd90, alpha_stall, stall_width, cm0, k_drag])
+    flat = al.ravel()
+    out = np.array([section_coefficients_k(float(x), par) for x in flat]).reshape(-1, 3)
+    shape = al.shape
+    return SectionCoefficients(al, out[:, 0].reshape(shape), out[:, 1].reshape(shape),
+                               out[:, 2].reshape(shape))

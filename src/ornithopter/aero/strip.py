@@ -1,0 +1,177 @@
+"""Quasi-steady strip (blade-element) model of a flapping wing.
+
+Each wing surface (``kind = "strip_wing"``) is cut into ``n_strips`` spanwise strips
+between its root and tip leading-edge points. Strip ``k`` has its reference point on the
+quarter-chord line, chord ``c_k`` and width ``dy_k``. Its velocity relative to the air, in
+the wing body's axes, is (Grauer & Hubbard 2013, ch. 4; blade-element theory as in
+Leishman, "Principles of Helicopter Aerodynamics", 2nd ed., sec. 3.2)::
+
+    v_k = v_o + omega x r_k - w_b
+
+with ``v_o`` the velocity of the wing frame's origin and ``omega`` its angular velocity
+(from the multibody kinematics, flapping velocity included) and ``w_b`` the wind in the
+same axes. The spanwise component is discarded (independence principle of swept strips);
+with ``u = -(v_k - (v_k . e_s) e_s)`` the relative air velocity and ``(e_c, e_n)`` the
+chord (leading to trailing edge) and upward normal of the section::
+
+    alpha = atan2(u . e_n, u . e_c) + twist_k(phase)            in (-pi, pi]
+    F_k = q_k c_k dy_k (C_L e_L + C_D u / |u|),  q_k = rho |u|^2 / 2
+    e_L = -sin(alpha_g) e_c + cos(alpha_g) e_n                  (perpendicular to u)
+    M_k = q_k c_k^2 dy_k C_m e_p,  e_p = e_n x e_c             (nose-up axis)
+
+with the section curves of :mod:`ornithopter.aero.sections`. The wrench of the wing about
+its frame origin is ``sum_k [F_k; r_k x F_k + M_k]``.
+
+Twist (the sails twist along the span over the stroke): a nose-up section rotation that
+grows linearly from root to tip, ``twist_k = eta_k (twist_mean + twist_amplitude
+cos(2 pi phase - twist_phase))`` with ``eta_k`` the strip's spanwise fraction and
+``phase`` the stroke phase (0 at the top of the stroke). Quasi-steady: the twist rate's
+own contribution to the section velocity is neglected.
+
+Added mass (optional): the non-circulatory normal force of a thin plate section,
+``dF = -rho pi c^2 / 4 dy (a_n)`` acting at mid-chord with ``a_n`` the normal
+acceleration of the mid-chord point, and the pitch added inertia ``rho pi c^4 / 128 dy``
+about the mid-chord (Theodorsen 1935, NACA Rep. 496, the non-circulatory terms with the
+pitch axis at mid-chord; Sedov; Leishman sec. 10.7). Because ``a_n`` depends on the
+unknown accelerations, it is *not* computed as a load: :func:`strip_added_mass_k` returns
+per-body 6x6 added-mass matrices ``M_a,b`` with the wrench ``-M_a,b d/dt[v_o; omega]`` (body
+axis derivative). The flight model adds ``sum_b J_b^T M_a,b J_b`` to the mass matrix and
+``sum_b J_b^T M_a,b Jdot_b v`` to the bias, which keeps the right-hand side explicit (no
+implicit loop). The velocity-dependent (Munk) part of the added-mass force is neglected.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ornithopter.aero.sections import N_SECTION, section_coefficients_k
+
+__all__ = [
+    "N_STRIP",
+    "STRIP_COLS",
+    "strip_added_mass_k",
+    "strip_loads_k",
+]
+
+#: column layout of the packed strip table (one row per strip)
+STRIP_COLS = {
+    "r": slice(0, 3),  # quarter-chord reference point, wing body frame [m]
+    "e_c": slice(3, 6),  # chord direction, leading to trailing edge [-]
+    "e_n": slice(6, 9),  # upward section normal [-]
+    "e_s": slice(9, 12),  # spanwise direction, root to tip [-]
+    "e_p": slice(12, 15),  # nose-up pitch axis e_n x e_c [-]
+    "r_mid": slice(15, 18),  # mid-chord point [m]
+    "chord": 18,  # [m]
+    "width": 19,  # [m]
+    "eta": 20,  # spanwise fraction of the strip centre [-]
+    "twist_mean": 21,  # [rad] at the tip
+    "twist_amplitude": 22,  # [rad] at the tip
+    "twist_phase": 23,  # [rad]
+    "added_mass": 24,  # 1.0 when the strip has added mass
+    "section": slice(25, 25 + N_SECTION),
+}
+N_STRIP = 25 + N_SECTION
+
+
+@njit(cache=True)
+def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
+                  wind_b: np.ndarray, rho: float, phase: float) -> np.ndarray:
+    """Compiled per-strip loads.
+
+    Parameters
+    ----------
+    s_body : (n_s,) int64
+        Body index of each strip.
+    s_tab : (n_s, N_STRIP) float
+        Packed strip table (``STRIP_COLS``).
+    body_vel : (n_b, 6) float
+        Velocity of each body frame origin [m/s] and angular velocity [rad/s], body axes.
+    wind_b : (n_b, 3) float
+        Wind velocity in each body's axes [m/s].
+    rho : float
+        Air density [kg/m^3].
+    phase : float
+        Stroke phase [-] (for the twist).
+
+    Returns
+    -------
+    (n_s, 8) float
+        Per strip: force (3) [N] and pure section moment about the quarter chord (3)
+        [N m], both in the body's axes; angle of attack incl. twist [rad]; speed [m/s].
+    """
+    n = s_tab.shape[0]
+    out = np.zeros((n, 8))
+    for k in range(n):
+        b = s_body[k]
+        row = s_tab[k]
+        rx, ry, rz = row[0], row[1], row[2]
+        wx, wy, wz = body_vel[b, 3], body_vel[b, 4], body_vel[b, 5]
+        vx = body_vel[b, 0] + wy * rz - wz * ry - wind_b[b, 0]
+        vy = body_vel[b, 1] + wz * rx - wx * rz - wind_b[b, 1]
+        vz = body_vel[b, 2] + wx * ry - wy * rx - wind_b[b, 2]
+        vs = vx * row[9] + vy * row[10] + vz * row[11]
+        ux = -(vx - vs * row[9])
+        uy = -(vy - vs * row[10])
+        uz = -(vz - vs * row[11])
+        v2 = ux * ux + uy * uy + uz * uz
+        if v2 < 1e-24:
+            continue
+        speed = math.sqrt(v2)
+        uc = ux * row[3] + uy * row[4] + uz * row[5]
+        un = ux * row[6] + uy * row[7] + uz * row[8]
+        ag = math.atan2(un, uc)
+        twist = row[20] * (row[21] + row[22] * math.cos(2.0 * math.pi * phase - row[23]))
+        alpha = ag + twist
+        cl, cd, cm = section_coefficients_k(alpha, row[25:25 + N_SECTION])
+        q = 0.5 * rho * v2
+        area = row[18] * row[19]
+        sa, ca = math.sin(ag), math.cos(ag)
+        fl = q * area * cl
+        fd = q * area * cd / speed
+        for i in range(3):
+            e_l = -sa * row[3 + i] + ca * row[6 + i]
+            out[k, i] = fl * e_l + fd * (ux, uy, uz)[i]
+            out[k, 3 + i] = q * area * row[18] * cm * row[12 + i]
+        out[k, 6] = alpha
+        out[k, 7] = speed
+    return out
+
+
+@njit(cache=True)
+def strip_added_mass_k(s_body: np.ndarray, s_tab: np.ndarray, rho: float,
+                       n_bodies: int) -> np.ndarray:
+    """Compiled added-mass matrices (n_bodies, 6, 6) in body axes about the body origin.
+
+    For each strip with added mass: ``m_a = rho pi c^2 dy / 4`` on the row vector
+    ``j = [e_n, r_mid x e_n]`` (normal velocity of the mid-chord point) and
+    ``i_a = rho pi c^4 dy / 128`` on ``[0, e_p]`` (section pitch rate):
+    ``M_a = sum m_a j^T j + i_a [0, e_p]^T [0, e_p]`` (symmetric positive semi-definite).
+    The wrench on the body is ``-M_a y_dot`` with ``y = [v_o; omega]`` in body axes.
+    """
+    out = np.zeros((n_bodies, 6, 6))
+    j = np.zeros(6)
+    for k in range(s_tab.shape[0]):
+        row = s_tab[k]
+        if row[24] == 0.0:
+            continue
+        b = s_body[k]
+        c = row[18]
+        dy = row[19]
+        ma = rho * math.pi * c * c * dy / 4.0
+        ia = rho * math.pi * c**4 * dy / 128.0
+        nx, ny, nz = row[6], row[7], row[8]
+        mx, my, mz = row[15], row[16], row[17]
+        j[0], j[1], j[2] = nx, ny, nz
+        j[3] = my * nz - mz * ny
+        j[4] = mz * nx - mx * nz
+        j[5] = mx * ny - my * nx
+        for r in range(6):
+            for s in range(6):
+                out[b, r, s] += ma * j[r] * j[s]
+        for r in range(3):
+            for s in range(3):
+                out[b, 3 + r, 3 + s] += ia * row[12 + r] * row[12 + s]
+    return out

@@ -1,0 +1,99 @@
+"""Tail: flat-plate normal-force model valid through post-stall and reversed flow.
+
+A low-aspect-ratio flat plate (``kind = "flat_plate"``) on the tail body. Its relative air
+velocity is taken at the plate's centroid ``r_c`` (so the pitch rate times the tail lever
+arm, the tail's own servo rates and the fuselage motion all enter through the body
+velocity of the tail frame)::
+
+    u = -(v_o + omega x r_c - w_b),   V = |u|
+    alpha_t = atan2(-u_z, -u_x),  beta_t = asin(-u_y / V)          (tail axes, for output)
+    sin(alpha_n) = (u . e_n) / V                                    (incidence to the plate)
+    C_N = C_Na sin(alpha_n) cos(alpha_n) + C_D90 sin(alpha_n) |sin(alpha_n)|
+    F = q S (C_N e_n + C_D0 u / V),   q = rho V^2 / 2
+
+The first C_N term is the potential (attached) normal force, the second the cross-flow
+(separated) normal force of the plate: the normal-force model of low-aspect-ratio wings
+(Polhamus, NASA TN D-3767, 1966; the cross-flow term as in Hoerner & Borst, "Fluid-Dynamic
+Lift", 1985, ch. 17). ``C_Na`` defaults to the slender-wing value ``pi AR / 2``
+(R. T. Jones, NACA Rep. 835, 1946) and ``C_D90`` to 1.17, Hoerner's normal drag of a
+square plate ("Fluid-Dynamic Drag", 1965, ch. 3). Because ``cos(alpha_n) >= 0`` the model
+is symmetric in forward and reversed flow, as a thin plate is, and continuous over the
+whole sphere of flow directions. The normal force acts at the centre of pressure
+``x_cp / c = 1/2 - (u . e_c) / (4 V)`` aft of the leading edge (quarter chord in forward
+attached flow, mid-chord broadside, three-quarter chord in reversed flow).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["N_PLATE", "PLATE_COLS", "plate_loads_k"]
+
+PLATE_COLS = {
+    "le": slice(0, 3),  # leading-edge midpoint, tail body frame [m]
+    "e_c": slice(3, 6),  # chord direction, leading to trailing edge [-]
+    "e_n": slice(6, 9),  # plate normal ("up" of the plate) [-]
+    "r_c": slice(9, 12),  # centroid [m]
+    "chord": 12,  # [m]
+    "area": 13,  # [m^2]
+    "cn_alpha": 14,  # potential normal-force slope [1/rad]
+    "cd90": 15,  # cross-flow normal-force coefficient [-]
+    "cd0": 16,  # friction drag [-]
+}
+N_PLATE = 17
+
+
+@njit(cache=True)
+def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
+                  wind_b: np.ndarray, rho: float) -> np.ndarray:
+    """Compiled flat-plate loads.
+
+    Returns
+    -------
+    (n_p, 9) float
+        Per plate: force (3) [N] and moment about the body frame origin (3) [N m] in the
+        body's axes, then alpha_t [rad], beta_t [rad] and local airspeed V [m/s].
+    """
+    n = p_tab.shape[0]
+    out = np.zeros((n, 9))
+    for k in range(n):
+        b = p_body[k]
+        row = p_tab[k]
+        rx, ry, rz = row[9], row[10], row[11]
+        wx, wy, wz = body_vel[b, 3], body_vel[b, 4], body_vel[b, 5]
+        ux = -(body_vel[b, 0] + wy * rz - wz * ry - wind_b[b, 0])
+        uy = -(body_vel[b, 1] + wz * rx - wx * rz - wind_b[b, 1])
+        uz = -(body_vel[b, 2] + wx * ry - wy * rx - wind_b[b, 2])
+        v2 = ux * ux + uy * uy + uz * uz
+        if v2 < 1e-24:
+            continue
+        speed = math.sqrt(v2)
+        sn = (ux * row[6] + uy * row[7] + uz * row[8]) / speed
+        if sn > 1.0:
+            sn = 1.0
+        elif sn < -1.0:
+            sn = -1.0
+        cn_ = math.sqrt(1.0 - sn * sn)
+        cn = row[14] * sn * cn_ + row[15] * sn * abs(sn)
+        q = 0.5 * rho * v2
+        fn = q * row[13] * cn
+        fd = q * row[13] * row[16] / speed
+        xcp = 0.5 - 0.25 * (ux * row[3] + uy * row[4] + uz * row[5]) / speed
+        px = row[0] + xcp * row[12] * row[3]
+        py = row[1] + xcp * row[12] * row[4]
+        pz = row[2] + xcp * row[12] * row[5]
+        nx, ny, nz = fn * row[6], fn * row[7], fn * row[8]
+        dx, dy, dz = fd * ux, fd * uy, fd * uz
+        out[k, 0] = nx + dx
+        out[k, 1] = ny + dy
+        out[k, 2] = nz + dz
+        out[k, 3] = (py * nz - pz * ny) + (ry * dz - rz * dy)
+        out[k, 4] = (pz * nx - px * nz) + (rz * dx - rx * dz)
+        out[k, 5] = (px * ny - py * nx) + (rx * dy - ry * dx)
+        out[k, 6] = math.atan2(-uz, -ux)
+        out[k, 7] = math.asin(max(-1.0, min(1.0, -uy / speed)))
+        out[k, 8] = speed
+    return out
