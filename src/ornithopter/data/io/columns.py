@@ -73,7 +73,7 @@ import numpy as np
 
 from ornithopter.data.io._raw import RawTable
 from ornithopter.errors import LogError
-from ornithopter.log import CHANNELS, FlightLog, _check_name, parse_unit
+from ornithopter.log import CHANNELS, FRAMES, FlightLog, _check_name, parse_unit
 
 __all__ = [
     "ColumnMap",
@@ -327,7 +327,9 @@ class ColumnMap:
             sign = r.num("sign", 1.0)
             if sign not in (1.0, -1.0):
                 raise r.err("sign", f"must be 1 or -1, got {sign}")
-            frame = r.str("frame", None)
+            frame = r.table.get("frame")
+            if frame is not None and frame not in FRAMES:
+                raise r.err("frame", f"must be one of {FRAMES}, got {frame!r}")
             claim(ch, f"channels.{ch}")
             scalars.append(ScalarSpec(ch, r.str("column"), unit, sign * r.num("scale", 1.0),
                                       r.num("offset", 0.0), frame))
