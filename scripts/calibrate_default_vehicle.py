@@ -45,6 +45,11 @@ from scipy.optimize import least_squares
 
 from ornithopter.rotations import quat_from_axis_angle, quat_to_dcm
 from ornithopter.vehicle import Vehicle, vehicle_from_dict
+from ornithopter.vehicle.analysis import (
+    StrokeMassVariation,
+    stroke_mass_variation,
+    stroke_positions,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TOML_PATH = ROOT / "src" / "ornithopter" / "vehicle" / "data" / "slowhawk2.toml"
@@ -363,75 +368,21 @@ def vehicle_from_text(text: str) -> Vehicle:
 
 
 # ----------------------------------------------------------------------------- analysis
-@dataclass(frozen=True)
-class StrokeMassVariation:
-    """Composite mass properties over one stroke of the default wing motion.
-
-    Attributes
-    ----------
-    phase : ndarray (n,)
-        Stroke phase [-].
-    com : ndarray (n, 3)
-        Composite CoM in fuselage axes [m].
-    inertia_diagonal : ndarray (n, 3)
-        Diagonal of the composite inertia about the composite CoM, fuselage axes [kg m^2].
-    com_excursion : float
-        Largest distance between CoM positions [m] (SPEC.md section 2).
-    inertia_change : ndarray (3,)
-        (max - min) / min of each diagonal moment [-]; the figure is its maximum.
-    """
-
-    phase: np.ndarray
-    com: np.ndarray
-    inertia_diagonal: np.ndarray
-    com_excursion: float
-    inertia_change: np.ndarray
-
-
-def _mass_properties_function(veh: Vehicle) -> Callable[[np.ndarray], tuple]:
-    """(mass, com, inertia) at generalized positions p, from the multibody library."""
+def mass_properties_function(veh: Vehicle) -> Callable[[np.ndarray], object]:
+    """``MultibodySystem(veh).mass_properties`` (the library's composite mass properties)."""
     from ornithopter.multibody import MultibodySystem
 
-    system = MultibodySystem(veh)
-
-    def props(p: np.ndarray) -> tuple:
-        mp = system.mass_properties(p)
-        return mp.mass, np.asarray(mp.com), np.asarray(mp.inertia)
-
-    return props
+    return MultibodySystem(veh).mass_properties
 
 
-def generalized_positions(veh: Vehicle, phase: float) -> np.ndarray:
-    """p = [r, q, theta] with the wings at the default stroke's ``phase``, tail neutral."""
-    p = np.zeros(7 + veh.n_joints)
-    p[3] = 1.0
-    angle = float(veh.stroke.angle(phase))
-    for role in ("wing_right", "wing_left"):
-        p[7 + veh.joint_index(role)] = angle
-    return p
+def stroke_variation(veh: Vehicle, *, n_phase: int = N_PHASE) -> StrokeMassVariation:
+    """CoM excursion and inertia change over one stroke, from the multibody library."""
+    return stroke_mass_variation(veh, mass_properties_function(veh), n_phase=n_phase)
 
 
-def mean_stroke_positions(veh: Vehicle) -> np.ndarray:
-    """p with the wings at the mean stroke angle (the reference configuration)."""
-    p = generalized_positions(veh, 0.0)
-    for role in ("wing_right", "wing_left"):
-        p[7 + veh.joint_index(role)] = veh.stroke.mean
-    return p
-
-
-def stroke_mass_variation(veh: Vehicle, *, n_phase: int = N_PHASE) -> StrokeMassVariation:
-    """Composite CoM excursion and inertia change over one stroke (SPEC.md section 2)."""
-    props = _mass_properties_function(veh)
-    phase = np.arange(n_phase) / n_phase
-    com = np.empty((n_phase, 3))
-    diag = np.empty((n_phase, 3))
-    for k, s in enumerate(phase):
-        _, c, inertia = props(generalized_positions(veh, s))
-        com[k] = c
-        diag[k] = np.diag(inertia)
-    dist = np.linalg.norm(com[:, None, :] - com[None, :, :], axis=-1)
-    change = (diag.max(axis=0) - diag.min(axis=0)) / diag.min(axis=0)
-    return StrokeMassVariation(phase, com, diag, float(dist.max()), change)
+def com_at_mean_stroke(veh: Vehicle) -> np.ndarray:
+    """Composite CoM [m] with the wings at the mean stroke angle and the tail neutral."""
+    return np.asarray(mass_properties_function(veh)(stroke_positions(veh, None)).com)
 
 
 def fk_mass_properties(veh: Vehicle, theta: np.ndarray) -> MassElement:
@@ -465,7 +416,7 @@ def build(text: str, x: Mapping[str, float]) -> tuple[str, Vehicle, dict[str, ob
     """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM."""
     planform = planform_from_text(text)
     veh = vehicle_from_text(rewrite_toml(text, design_values(x, planform=planform)))
-    _, c, _ = _mass_properties_function(veh)(mean_stroke_positions(veh))
+    c = com_at_mean_stroke(veh)
     values = design_values(x, com_shift=c, planform=planform)
     out = rewrite_toml(text, values)
     return out, vehicle_from_text(out), values
@@ -475,13 +426,13 @@ def residuals(variation: StrokeMassVariation) -> np.ndarray:
     """Relative misses of the mass-property targets."""
     return np.array([
         variation.com_excursion / TARGET_COM_EXCURSION - 1.0,
-        variation.inertia_change.max() / TARGET_INERTIA_CHANGE - 1.0,
+        variation.max_inertia_change / TARGET_INERTIA_CHANGE - 1.0,
     ])
 
 
 TARGETS: dict[str, Callable[[StrokeMassVariation], float]] = {
     "com_excursion [m]": lambda v: v.com_excursion,
-    "inertia_change [-]": lambda v: float(v.inertia_change.max()),
+    "inertia_change [-]": lambda v: v.max_inertia_change,
 }
 
 
@@ -494,7 +445,7 @@ def calibrate(text: str) -> CalibrationResult:
 
     def fun(x: np.ndarray) -> np.ndarray:
         _, veh, _ = build(text, dict(zip(names, x)))
-        return residuals(stroke_mass_variation(veh, n_phase=60))
+        return residuals(stroke_variation(veh, n_phase=60))
 
     # the file rounds values to 6-7 digits: difference steps of 1e-4 (relative) see through it
     sol = least_squares(fun, x0, bounds=(lo, hi), x_scale=x0, diff_step=1e-4, xtol=1e-8,
@@ -503,9 +454,8 @@ def calibrate(text: str) -> CalibrationResult:
         print(f"warning: calibration residuals {sol.fun} ({sol.message})", file=sys.stderr)
     design = {n: float(v) for n, v in zip(names, sol.x)}
     out, veh, values = build(text, design)
-    variation = stroke_mass_variation(veh)
-    _, c, _ = _mass_properties_function(veh)(mean_stroke_positions(veh))
-    return CalibrationResult(design, values, out, veh, variation, c)
+    variation = stroke_variation(veh)
+    return CalibrationResult(design, values, out, veh, variation, com_at_mean_stroke(veh))
 
 
 def write_atomic(path: Path, text: str) -> None:

@@ -224,3 +224,12 @@ def test_calibration_elements_closed_forms():
     # parallel axis: two point-like boxes at +-d: I = 2 m d^2 about the normal axes
     pts = cal.combine([cal.box(1.0, (0, -1, 0), (0, 0, 0)), cal.box(1.0, (0, 1, 0), (0, 0, 0))])
     np.testing.assert_allclose(np.diag(pts.inertia), [2.0, 0.0, 2.0])
+
+
+def test_library_analysis_matches_this_test(veh, stroke):
+    from ornithopter.vehicle.analysis import stroke_mass_variation
+
+    com, diag = stroke
+    var = stroke_mass_variation(veh, orn.MultibodySystem(veh).mass_properties, n_phase=N)
+    np.testing.assert_allclose(var.com, com, atol=1e-14)
+    np.testing.assert_allclose(var.inertia_diagonal, diag, atol=1e-15)
