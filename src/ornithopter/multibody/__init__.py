@@ -7,6 +7,7 @@ with compiled kernels in :mod:`ornithopter.multibody.kernels`.
 
 from __future__ import annotations
 
+from ornithopter.multibody.rollout import Trajectory, rollout
 from ornithopter.multibody.system import (
     GRAVITY,
     BodyPoses,
@@ -24,7 +25,9 @@ __all__ = [
     "Momentum",
     "MultibodySystem",
     "PrescribedResult",
+    "Trajectory",
     "pack_tree",
+    "rollout",
     "warm",
 ]
 
@@ -54,3 +57,5 @@ def warm() -> None:
     k.prescribed_dynamics_k(t, q, th, v, th, v)
     p = np.r_[0.0, 0.0, 0.0, q, th]
     sys_.kinematics(p, v)
+    rollout(sys_, p, v, dt=1e-3, n_steps=2)
+    rollout(sys_, p, v, dt=1e-3, n_steps=2, tau=np.zeros((2, sys_.n_j)))

@@ -110,20 +110,60 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True)
-def _joint_rotations(tree, theta, E):
-    """Fill E[i] = parent-to-child rotation of every body (E[0] = identity)."""
+@njit(cache=True, error_model="numpy")
+def _joint_rotations(tree, pos, off, E):
+    """Fill E[i] = parent-to-child rotation of every body (E[0] = identity); the joint
+    angles are ``pos[off:off + n_j]``."""
     nb = tree.mass.shape[0]
     for x in range(3):
         for y in range(3):
             E[0, x, y] = 1.0 if x == y else 0.0
     for i in range(1, nb):
-        th = theta[i - 1]
+        th = pos[off + i - 1]
         sn = sin(th)
         c1 = 1.0 - cos(th)
         for x in range(3):
             for y in range(3):
                 E[i, x, y] = tree.E0[i, x, y] - sn * tree.E1[i, x, y] + c1 * tree.E2[i, x, y]
+
+
+@njit(cache=True, inline="always")
+def _mx_rows(E, r, i, S, sp, D, dp):
+    """D[dp] = X_i S[sp] for twists stored as rows [v; w] (parent -> child)."""
+    w0, w1, w2 = S[sp, 3], S[sp, 4], S[sp, 5]
+    c0, c1, c2 = _cross(w0, w1, w2, r[i, 0], r[i, 1], r[i, 2])
+    t0 = S[sp, 0] + c0
+    t1 = S[sp, 1] + c1
+    t2 = S[sp, 2] + c2
+    for x in range(3):
+        D[dp, x] = E[i, x, 0] * t0 + E[i, x, 1] * t1 + E[i, x, 2] * t2
+        D[dp, 3 + x] = E[i, x, 0] * w0 + E[i, x, 1] * w1 + E[i, x, 2] * w2
+
+
+@njit(cache=True, inline="always")
+def _fx_scalar(E, r, i, f0, f1, f2, n0, n1, n2):
+    """X_i^T [f; n] (child -> parent wrench) on scalars; returns six scalars."""
+    g0 = E[i, 0, 0] * f0 + E[i, 1, 0] * f1 + E[i, 2, 0] * f2
+    g1 = E[i, 0, 1] * f0 + E[i, 1, 1] * f1 + E[i, 2, 1] * f2
+    g2 = E[i, 0, 2] * f0 + E[i, 1, 2] * f1 + E[i, 2, 2] * f2
+    m0 = E[i, 0, 0] * n0 + E[i, 1, 0] * n1 + E[i, 2, 0] * n2
+    m1 = E[i, 0, 1] * n0 + E[i, 1, 1] * n1 + E[i, 2, 1] * n2
+    m2 = E[i, 0, 2] * n0 + E[i, 1, 2] * n1 + E[i, 2, 2] * n2
+    c0, c1, c2 = _cross(r[i, 0], r[i, 1], r[i, 2], g0, g1, g2)
+    return g0, g1, g2, m0 + c0, m1 + c1, m2 + c2
+
+
+@njit(cache=True, inline="always")
+def _fx_add_rows(E, r, i, S, sp, D, dp):
+    """D[dp] += X_i^T S[sp] for wrenches stored as rows [f; n]."""
+    g0, g1, g2, m0, m1, m2 = _fx_scalar(E, r, i, S[sp, 0], S[sp, 1], S[sp, 2], S[sp, 3],
+                                        S[sp, 4], S[sp, 5])
+    D[dp, 0] += g0
+    D[dp, 1] += g1
+    D[dp, 2] += g2
+    D[dp, 3] += m0
+    D[dp, 4] += m1
+    D[dp, 5] += m2
 
 
 @njit(cache=True, inline="always")
@@ -136,40 +176,6 @@ def _motion_xform(E, i, r, v, w, out_v, out_w):
     for x in range(3):
         out_v[x] = E[i, x, 0] * t0 + E[i, x, 1] * t1 + E[i, x, 2] * t2
         out_w[x] = E[i, x, 0] * w[0] + E[i, x, 1] * w[1] + E[i, x, 2] * w[2]
-
-
-@njit(cache=True, inline="always")
-def _force_xform_add(E, i, r, f, n, acc_f, acc_n):
-    """[acc_f; acc_n] += X_i^T [f; n] (child -> parent wrench)."""
-    g0 = E[i, 0, 0] * f[0] + E[i, 1, 0] * f[1] + E[i, 2, 0] * f[2]
-    g1 = E[i, 0, 1] * f[0] + E[i, 1, 1] * f[1] + E[i, 2, 1] * f[2]
-    g2 = E[i, 0, 2] * f[0] + E[i, 1, 2] * f[1] + E[i, 2, 2] * f[2]
-    m0 = E[i, 0, 0] * n[0] + E[i, 1, 0] * n[1] + E[i, 2, 0] * n[2]
-    m1 = E[i, 0, 1] * n[0] + E[i, 1, 1] * n[1] + E[i, 2, 1] * n[2]
-    m2 = E[i, 0, 2] * n[0] + E[i, 1, 2] * n[1] + E[i, 2, 2] * n[2]
-    c0, c1, c2 = _cross(r[i, 0], r[i, 1], r[i, 2], g0, g1, g2)
-    acc_f[0] += g0
-    acc_f[1] += g1
-    acc_f[2] += g2
-    acc_n[0] += m0 + c0
-    acc_n[1] += m1 + c1
-    acc_n[2] += m2 + c2
-
-
-@njit(cache=True, inline="always")
-def _dcm(q0, q1, q2, q3, R):
-    """R = C_nb(q) (DESIGN.md), of the normalised quaternion."""
-    nrm = q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3
-    inv = 1.0 / nrm
-    R[0, 0] = (q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * inv
-    R[0, 1] = 2.0 * (q1 * q2 - q0 * q3) * inv
-    R[0, 2] = 2.0 * (q1 * q3 + q0 * q2) * inv
-    R[1, 0] = 2.0 * (q1 * q2 + q0 * q3) * inv
-    R[1, 1] = (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * inv
-    R[1, 2] = 2.0 * (q2 * q3 - q0 * q1) * inv
-    R[2, 0] = 2.0 * (q1 * q3 - q0 * q2) * inv
-    R[2, 1] = 2.0 * (q2 * q3 + q0 * q1) * inv
-    R[2, 2] = (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * inv
 
 
 # ----------------------------------------------------------------------------------------
@@ -186,7 +192,7 @@ def body_poses_k(tree, theta):
     """
     nb = tree.mass.shape[0]
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     R = np.zeros((nb, 3, 3))
     o = np.zeros((nb, 3))
     for x in range(3):
@@ -211,7 +217,7 @@ def _velocities(tree, E, v, V):
         V[0, x] = v[x]
     for i in range(1, nb):
         p = tree.parent[i]
-        _motion_xform(E, i, tree.r, V[p, 0:3], V[p, 3:6], V[i, 0:3], V[i, 3:6])
+        _mx_rows(E, tree.r, i, V, p, V, i)
         qd = v[5 + i]
         for x in range(3):
             V[i, 3 + x] += tree.s[i, x] * qd
@@ -222,7 +228,7 @@ def body_velocities_k(tree, theta, v):
     """Twist (n_b, 6) of every body frame, [origin velocity [m/s]; angular [rad/s]], own axes."""
     nb = tree.mass.shape[0]
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     V = np.empty((nb, 6))
     _velocities(tree, E, v, V)
     return V
@@ -237,7 +243,7 @@ def body_jacobians_k(tree, theta):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     J = np.zeros((nb, 6, nv))
     for x in range(6):
         J[0, x, x] = 1.0
@@ -272,7 +278,7 @@ def jacobian_derivatives_k(tree, theta):
     nj = nb - 1
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     J = body_jacobians_k(tree, theta)
     dJ = np.zeros((nb, nj, 6, nv))
     col_v = np.empty(3)
@@ -309,7 +315,7 @@ def jacobian_derivatives_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _crba(tree, E, M, cm, ch, cI):
     """Mass matrix by the composite-rigid-body algorithm (Featherstone sec. 6.2, 9.2).
 
@@ -338,28 +344,28 @@ def _crba(tree, E, M, cm, ch, cI):
         hv = (hp0, hp1, hp2)
         dv = (d0, d1, d2)
         for x in range(3):
-            for y in range(3):
-                t = 0.0
-                for u in range(3):
-                    eu = E[i, u, x]
-                    for w in range(3):
-                        t += eu * cI[i, u, w] * E[i, w, y]
-                # -(h^ d^ + d^ h^) = 2 (h.d) I - (h d^T + d h^T)... written out:
-                # h^ d^ = d h^T - (h.d) I  ->  -(h^d^ + d^h^) = 2(h.d)I - d h^T - h d^T
-                # -m d^ d^ = m (dd I - d d^T)
-                diag = 1.0 if x == y else 0.0
-                t += 2.0 * hd * diag - dv[x] * hv[y] - hv[x] * dv[y]
-                t += m * (dd * diag - dv[x] * dv[y])
+            # T = I E (column x of E^T I E is E^T (I E[:, x]))
+            t0 = cI[i, 0, 0] * E[i, 0, x] + cI[i, 0, 1] * E[i, 1, x] + cI[i, 0, 2] * E[i, 2, x]
+            t1 = cI[i, 1, 0] * E[i, 0, x] + cI[i, 1, 1] * E[i, 1, x] + cI[i, 1, 2] * E[i, 2, x]
+            t2 = cI[i, 2, 0] * E[i, 0, x] + cI[i, 2, 1] * E[i, 1, x] + cI[i, 2, 2] * E[i, 2, x]
+            for y in range(x, 3):
+                t = E[i, 0, y] * t0 + E[i, 1, y] * t1 + E[i, 2, y] * t2
+                # -(h^ d^ + d^ h^) = 2 (h.d) I - d h^T - h d^T;  -m d^ d^ = m (dd I - d d^T)
+                if x == y:
+                    t += 2.0 * hd + m * dd
+                t -= dv[x] * hv[y] + hv[x] * dv[y] + m * dv[x] * dv[y]
                 cI[p, x, y] += t
+                if y != x:
+                    cI[p, y, x] += t
         ch[p, 0] += hp0 + m * d0
         ch[p, 1] += hp1 + m * d1
         ch[p, 2] += hp2 + m * d2
         cm[p] += m
-    for x in range(nv):
-        for y in range(nv):
-            M[x, y] = 0.0
     # base block [[m I, -h^], [h^, I_o]]
     h0, h1, h2 = ch[0, 0], ch[0, 1], ch[0, 2]
+    for x in range(6):
+        for y in range(6):
+            M[x, y] = 0.0
     for x in range(3):
         M[x, x] = cm[0]
         for y in range(3):
@@ -373,40 +379,40 @@ def _crba(tree, E, M, cm, ch, cI):
     for x in range(3):
         for y in range(3):
             M[3 + y, x] = M[x, 3 + y]
-    f = np.empty(3)
-    n = np.empty(3)
-    af = np.empty(3)
-    an = np.empty(3)
+    for i in range(1, nb):
+        k = 5 + i
+        for c in range(6, nv):
+            M[k, c] = 0.0
+            M[c, k] = 0.0
     for i in range(1, nb):
         k = 5 + i
         s0, s1, s2 = tree.s[i, 0], tree.s[i, 1], tree.s[i, 2]
         # F = Ic_i S_i = [s x h; I_o s]
-        f[0], f[1], f[2] = _cross(s0, s1, s2, ch[i, 0], ch[i, 1], ch[i, 2])
-        for x in range(3):
-            n[x] = cI[i, x, 0] * s0 + cI[i, x, 1] * s1 + cI[i, x, 2] * s2
-        M[k, k] = s0 * n[0] + s1 * n[1] + s2 * n[2]
+        f0, f1, f2 = _cross(s0, s1, s2, ch[i, 0], ch[i, 1], ch[i, 2])
+        n0 = cI[i, 0, 0] * s0 + cI[i, 0, 1] * s1 + cI[i, 0, 2] * s2
+        n1 = cI[i, 1, 0] * s0 + cI[i, 1, 1] * s1 + cI[i, 1, 2] * s2
+        n2 = cI[i, 2, 0] * s0 + cI[i, 2, 1] * s1 + cI[i, 2, 2] * s2
+        M[k, k] = s0 * n0 + s1 * n1 + s2 * n2
         j = i
         while tree.parent[j] > 0:
-            for x in range(3):
-                af[x] = 0.0
-                an[x] = 0.0
-            _force_xform_add(E, j, tree.r, f, n, af, an)
-            for x in range(3):
-                f[x] = af[x]
-                n[x] = an[x]
+            f0, f1, f2, n0, n1, n2 = _fx_scalar(E, tree.r, j, f0, f1, f2, n0, n1, n2)
             j = tree.parent[j]
-            val = tree.s[j, 0] * n[0] + tree.s[j, 1] * n[1] + tree.s[j, 2] * n[2]
+            val = tree.s[j, 0] * n0 + tree.s[j, 1] * n1 + tree.s[j, 2] * n2
             M[k, 5 + j] = val
             M[5 + j, k] = val
-        for x in range(3):
-            af[x] = 0.0
-            an[x] = 0.0
-        _force_xform_add(E, j, tree.r, f, n, af, an)
-        for x in range(3):
-            M[x, k] = af[x]
-            M[k, x] = af[x]
-            M[3 + x, k] = an[x]
-            M[k, 3 + x] = an[x]
+        f0, f1, f2, n0, n1, n2 = _fx_scalar(E, tree.r, j, f0, f1, f2, n0, n1, n2)
+        M[0, k] = f0
+        M[1, k] = f1
+        M[2, k] = f2
+        M[3, k] = n0
+        M[4, k] = n1
+        M[5, k] = n2
+        M[k, 0] = f0
+        M[k, 1] = f1
+        M[k, 2] = f2
+        M[k, 3] = n0
+        M[k, 4] = n1
+        M[k, 5] = n2
 
 
 @njit(cache=True)
@@ -415,7 +421,7 @@ def mass_matrix_k(tree, theta):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     M = np.empty((nv, nv))
     _crba(tree, E, M, np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)))
     return M
@@ -426,31 +432,28 @@ def mass_matrix_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def _rnea(tree, E, q_nb, v, vd, grav, V, A, F, out):
+@njit(cache=True, error_model="numpy")
+def _rnea(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
     """Inverse dynamics: out = M vd + C(v) v + grav * g (Featherstone sec. 5.3, 9.2).
 
     ``vd`` holds the quasi-acceleration (fuselage spatial acceleration in body coordinates
-    and joint accelerations); ``grav`` is 1.0 to include gravity, 0.0 to leave it out.
+    and joint accelerations); ``grav`` is 1.0 to include gravity, 0.0 to leave it out;
+    ``q0..q3`` is the attitude quaternion q_nb (need not be unit).
     """
     nb = tree.mass.shape[0]
     # gravity in fuselage axes: g_b = C_nb^T [0, 0, g] = g * (third row of C_nb)
-    q0, q1, q2, q3 = q_nb[0], q_nb[1], q_nb[2], q_nb[3]
     inv = grav * tree.gravity / (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    gb0 = 2.0 * (q1 * q3 - q0 * q2) * inv
-    gb1 = 2.0 * (q2 * q3 + q0 * q1) * inv
-    gb2 = (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * inv
     for x in range(6):
         V[0, x] = v[x]
         A[0, x] = vd[x]
-    A[0, 0] -= gb0
-    A[0, 1] -= gb1
-    A[0, 2] -= gb2
+    A[0, 0] -= 2.0 * (q1 * q3 - q0 * q2) * inv
+    A[0, 1] -= 2.0 * (q2 * q3 + q0 * q1) * inv
+    A[0, 2] -= (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * inv
     for i in range(nb):
         if i > 0:
             p = tree.parent[i]
-            _motion_xform(E, i, tree.r, V[p, 0:3], V[p, 3:6], V[i, 0:3], V[i, 3:6])
-            _motion_xform(E, i, tree.r, A[p, 0:3], A[p, 3:6], A[i, 0:3], A[i, 3:6])
+            _mx_rows(E, tree.r, i, V, p, V, i)
+            _mx_rows(E, tree.r, i, A, p, A, i)
             qd = v[5 + i]
             qdd = vd[5 + i]
             s0, s1, s2 = tree.s[i, 0], tree.s[i, 1], tree.s[i, 2]
@@ -467,6 +470,10 @@ def _rnea(tree, E, q_nb, v, vd, grav, V, A, F, out):
             A[i, 4] += s1 * qdd + d1 * qd
             A[i, 5] += s2 * qdd + d2 * qd
         m = tree.mass[i]
+        if m == 0.0:
+            for x in range(6):
+                F[i, x] = 0.0
+            continue
         h0, h1, h2 = tree.h[i, 0], tree.h[i, 1], tree.h[i, 2]
         vv0, vv1, vv2 = V[i, 0], V[i, 1], V[i, 2]
         w0, w1, w2 = V[i, 3], V[i, 4], V[i, 5]
@@ -499,8 +506,7 @@ def _rnea(tree, E, q_nb, v, vd, grav, V, A, F, out):
             + y2 + z2
     for i in range(nb - 1, 0, -1):
         out[5 + i] = tree.s[i, 0] * F[i, 3] + tree.s[i, 1] * F[i, 4] + tree.s[i, 2] * F[i, 5]
-        p = tree.parent[i]
-        _force_xform_add(E, i, tree.r, F[i, 0:3], F[i, 3:6], F[p, 0:3], F[p, 3:6])
+        _fx_add_rows(E, tree.r, i, F, i, F, tree.parent[i])
     for x in range(6):
         out[x] = F[0, x]
 
@@ -511,10 +517,10 @@ def bias_k(tree, q_nb, theta, v):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     out = np.empty(nv)
-    _rnea(tree, E, q_nb, v, np.zeros(nv), 1.0, np.empty((nb, 6)), np.empty((nb, 6)),
-          np.empty((nb, 6)), out)
+    _rnea(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], v, np.zeros(nv), 1.0,
+          np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)), out)
     return out
 
 
@@ -524,11 +530,10 @@ def coriolis_k(tree, theta, v):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     out = np.empty(nv)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    _rnea(tree, E, q, v, np.zeros(nv), 0.0, np.empty((nb, 6)), np.empty((nb, 6)),
-          np.empty((nb, 6)), out)
+    _rnea(tree, E, 1.0, 0.0, 0.0, 0.0, v, np.zeros(nv), 0.0, np.empty((nb, 6)),
+          np.empty((nb, 6)), np.empty((nb, 6)), out)
     return out
 
 
@@ -538,11 +543,11 @@ def gravity_k(tree, q_nb, theta):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     out = np.empty(nv)
     z = np.zeros(nv)
-    _rnea(tree, E, q_nb, z, z, 1.0, np.empty((nb, 6)), np.empty((nb, 6)),
-          np.empty((nb, 6)), out)
+    _rnea(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], z, z, 1.0, np.empty((nb, 6)),
+          np.empty((nb, 6)), np.empty((nb, 6)), out)
     return out
 
 
@@ -557,13 +562,15 @@ def generalized_force_k(tree, theta, wrenches):
     nb = tree.mass.shape[0]
     nv = nb + 5
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
-    F = wrenches.copy()
+    _joint_rotations(tree, theta, 0, E)
+    F = np.empty((nb, 6))
+    for i in range(nb):
+        for x in range(6):
+            F[i, x] = wrenches[i, x]
     out = np.empty(nv)
     for i in range(nb - 1, 0, -1):
         out[5 + i] = tree.s[i, 0] * F[i, 3] + tree.s[i, 1] * F[i, 4] + tree.s[i, 2] * F[i, 5]
-        p = tree.parent[i]
-        _force_xform_add(E, i, tree.r, F[i, 0:3], F[i, 3:6], F[p, 0:3], F[p, 3:6])
+        _fx_add_rows(E, tree.r, i, F, i, F, tree.parent[i])
     for x in range(6):
         out[x] = F[0, x]
     return out
@@ -574,12 +581,13 @@ def generalized_force_k(tree, theta, wrenches):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def _cholesky_solve(M, b, n, x):
+@njit(cache=True, error_model="numpy")
+def _cholesky_solve(M, b, n, x, invd):
     """Solve M x = b for symmetric positive definite M (leading n x n block) in place.
 
-    M's lower triangle is overwritten by its Cholesky factor. Returns False when a pivot is
-    not positive (M not positive definite).
+    M's lower triangle is overwritten by its Cholesky factor (Golub & Van Loan, "Matrix
+    Computations", alg. 4.2.1); ``invd`` receives the reciprocal pivots. Returns False when
+    a pivot is not positive (M not positive definite).
     """
     for j in range(n):
         d = M[j, j]
@@ -590,6 +598,7 @@ def _cholesky_solve(M, b, n, x):
         d = sqrt(d)
         M[j, j] = d
         inv = 1.0 / d
+        invd[j] = inv
         for i in range(j + 1, n):
             t = M[i, j]
             for k in range(j):
@@ -599,30 +608,33 @@ def _cholesky_solve(M, b, n, x):
         t = b[i]
         for k in range(i):
             t -= M[i, k] * x[k]
-        x[i] = t / M[i, i]
+        x[i] = t * invd[i]
     for i in range(n - 1, -1, -1):
         t = x[i]
         for k in range(i + 1, n):
             t -= M[k, i] * x[k]
-        x[i] = t / M[i, i]
+        x[i] = t * invd[i]
     return True
 
 
-@njit(cache=True)
-def _forward(tree, q_nb, theta, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rhs,
+@njit(cache=True, error_model="numpy")
+def _forward(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rhs, invd,
              out):
-    """Free-joint forward dynamics into ``out`` (workspace arrays supplied by the caller)."""
+    """Free-joint forward dynamics into ``out`` (workspace arrays supplied by the caller).
+
+    ``pos`` is the full generalized position (q_nb at 3:7, theta from 7).
+    """
     nb = tree.mass.shape[0]
     nv = nb + 5
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, pos, 7, E)
     _crba(tree, E, M, cm, ch, cI)
-    _rnea(tree, E, q_nb, v, zero, 1.0, V, A, F, b)
+    _rnea(tree, E, pos[3], pos[4], pos[5], pos[6], v, zero, 1.0, V, A, F, b)
     for x in range(6):
         rhs[x] = external[x] - b[x]
     for k in range(nb - 1):
-        rhs[6 + k] = (tau[k] + external[6 + k] - b[6 + k] - tree.stiffness[k] * theta[k]
+        rhs[6 + k] = (tau[k] + external[6 + k] - b[6 + k] - tree.stiffness[k] * pos[7 + k]
                       - tree.damping[k] * v[6 + k])
-    return _cholesky_solve(M, rhs, nv, out)
+    return _cholesky_solve(M, rhs, nv, out, invd)
 
 
 @njit(cache=True)
@@ -632,10 +644,15 @@ def forward_dynamics_k(tree, q_nb, theta, v, tau, external):
     nb = tree.mass.shape[0]
     nv = nb + 5
     out = np.empty(nv)
-    ok = _forward(tree, q_nb, theta, v, tau, external, np.empty((nb, 3, 3)),
+    pos = np.empty(nv + 1)
+    for x in range(4):
+        pos[3 + x] = q_nb[x]
+    for x in range(nb - 1):
+        pos[7 + x] = theta[x]
+    ok = _forward(tree, pos, v, tau, external, np.empty((nb, 3, 3)),
                   np.empty((nv, nv)), np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)),
                   np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)), np.zeros(nv),
-                  np.empty(nv), np.empty(nv), out)
+                  np.empty(nv), np.empty(nv), np.empty(nv), out)
     if not ok:
         out[:] = np.nan
     return out
@@ -655,7 +672,7 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     nv = nb + 5
     nj = nb - 1
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, E)
+    _joint_rotations(tree, theta, 0, E)
     M = np.empty((nv, nv))
     _crba(tree, E, M, np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)))
     V = np.empty((nb, 6))
@@ -665,13 +682,14 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     for k in range(nj):
         vd[6 + k] = theta_dd[k]
     b = np.empty(nv)
-    _rnea(tree, E, q_nb, v, vd, 1.0, V, A, F, b)  # M [0; theta_dd] + C v + g
+    _rnea(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], v, vd, 1.0, V, A, F, b)
+    # b = M [0; theta_dd] + C v + g
     rhs = np.empty(6)
     for x in range(6):
         rhs[x] = external[x] - b[x]
     Mb = M[0:6, 0:6].copy()
     a = np.empty(6)
-    ok = _cholesky_solve(Mb, rhs, 6, a)
+    ok = _cholesky_solve(Mb, rhs, 6, a, np.empty(6))
     tau = np.empty(nj)
     if not ok:
         a[:] = np.nan
@@ -691,7 +709,7 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pdot(p, v, nj, out):
     """Kinematics p_dot = Phi(p) v: r_dot = C_nb nu, q_dot = q (x) (0, w) / 2, theta_dot."""
     q0, q1, q2, q3 = p[3], p[4], p[5], p[6]
@@ -712,14 +730,14 @@ def _pdot(p, v, nj, out):
         out[7 + k] = v[6 + k]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
     """Fixed-step classical RK4 of the free-joint dynamics; returns (P, Vel, ok).
 
     ``tau`` is (n_steps, n_j) and ``external`` (n_steps, n_v), each held constant over a
-    step. The quaternion is renormalised (q0 >= 0 not enforced inside the loop) after every
-    step. ``ok`` is False if the mass matrix lost positive definiteness (the remaining rows
-    are NaN).
+    step. The quaternion is renormalised after every step. ``ok`` is False if the mass
+    matrix lost positive definiteness (the remaining rows are NaN). All work arrays are
+    allocated once, outside the step loop.
     """
     nb = tree.mass.shape[0]
     nv = nb + 5
@@ -727,8 +745,10 @@ def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
     npos = nv + 1
     P = np.empty((n_steps + 1, npos))
     Vel = np.empty((n_steps + 1, nv))
-    P[0] = p0
-    Vel[0] = v0
+    for x in range(npos):
+        P[0, x] = p0[x]
+    for x in range(nv):
+        Vel[0, x] = v0[x]
     # workspace
     E = np.empty((nb, 3, 3))
     M = np.empty((nv, nv))
@@ -741,44 +761,72 @@ def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
     zero = np.zeros(nv)
     b = np.empty(nv)
     rhs = np.empty(nv)
-    kp = np.empty((4, npos))
-    kv = np.empty((4, nv))
+    invd = np.empty(nv)
+    kp1 = np.empty(npos)
+    kp2 = np.empty(npos)
+    kp3 = np.empty(npos)
+    kp4 = np.empty(npos)
+    kv1 = np.empty(nv)
+    kv2 = np.empty(nv)
+    kv3 = np.empty(nv)
+    kv4 = np.empty(nv)
     ps = np.empty(npos)
     vs = np.empty(nv)
-    pc = np.empty(npos)
-    vc = np.empty(nv)
+    tn = np.empty(nj)
+    en = np.empty(nv)
     h2 = 0.5 * dt
+    c6 = dt / 6.0
     for n in range(n_steps):
-        for x in range(npos):
-            pc[x] = P[n, x]
+        for x in range(nj):
+            tn[x] = tau[n, x]
         for x in range(nv):
-            vc[x] = Vel[n, x]
-        for stage in range(4):
-            if stage == 0:
-                for x in range(npos):
-                    ps[x] = pc[x]
-                for x in range(nv):
-                    vs[x] = vc[x]
-            else:
-                c = h2 if stage < 3 else dt
-                for x in range(npos):
-                    ps[x] = pc[x] + c * kp[stage - 1, x]
-                for x in range(nv):
-                    vs[x] = vc[x] + c * kv[stage - 1, x]
-            _pdot(ps, vs, nj, kp[stage])
-            ok = _forward(tree, ps[3:7], ps[7:], vs, tau[n], external[n], E, M, cm, ch, cI,
-                          Vb, Ab, Fb, zero, b, rhs, kv[stage])
-            if not ok:
-                P[n + 1:] = np.nan
-                Vel[n + 1:] = np.nan
-                return P, Vel, False
-        c6 = dt / 6.0
+            en[x] = external[n, x]
+        ok = True
+        # stage 1
         for x in range(npos):
-            P[n + 1, x] = pc[x] + c6 * (kp[0, x] + 2.0 * kp[1, x] + 2.0 * kp[2, x] + kp[3, x])
+            ps[x] = P[n, x]
         for x in range(nv):
-            Vel[n + 1, x] = vc[x] + c6 * (kv[0, x] + 2.0 * kv[1, x] + 2.0 * kv[2, x]
-                                          + kv[3, x])
-        qn = sqrt(P[n + 1, 3] ** 2 + P[n + 1, 4] ** 2 + P[n + 1, 5] ** 2 + P[n + 1, 6] ** 2)
+            vs[x] = Vel[n, x]
+        _pdot(ps, vs, nj, kp1)
+        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
+                       invd, kv1)
+        # stage 2
+        for x in range(npos):
+            ps[x] = P[n, x] + h2 * kp1[x]
+        for x in range(nv):
+            vs[x] = Vel[n, x] + h2 * kv1[x]
+        _pdot(ps, vs, nj, kp2)
+        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
+                       invd, kv2)
+        # stage 3
+        for x in range(npos):
+            ps[x] = P[n, x] + h2 * kp2[x]
+        for x in range(nv):
+            vs[x] = Vel[n, x] + h2 * kv2[x]
+        _pdot(ps, vs, nj, kp3)
+        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
+                       invd, kv3)
+        # stage 4
+        for x in range(npos):
+            ps[x] = P[n, x] + dt * kp3[x]
+        for x in range(nv):
+            vs[x] = Vel[n, x] + dt * kv3[x]
+        _pdot(ps, vs, nj, kp4)
+        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
+                       invd, kv4)
+        if not ok:
+            for m in range(n + 1, n_steps + 1):
+                for x in range(npos):
+                    P[m, x] = np.nan
+                for x in range(nv):
+                    Vel[m, x] = np.nan
+            return P, Vel, False
+        for x in range(npos):
+            P[n + 1, x] = P[n, x] + c6 * (kp1[x] + 2.0 * kp2[x] + 2.0 * kp3[x] + kp4[x])
+        for x in range(nv):
+            Vel[n + 1, x] = Vel[n, x] + c6 * (kv1[x] + 2.0 * kv2[x] + 2.0 * kv3[x] + kv4[x])
+        qn = 1.0 / sqrt(P[n + 1, 3] ** 2 + P[n + 1, 4] ** 2 + P[n + 1, 5] ** 2
+                        + P[n + 1, 6] ** 2)
         for x in range(3, 7):
-            P[n + 1, x] /= qn
+            P[n + 1, x] *= qn
     return P, Vel, True

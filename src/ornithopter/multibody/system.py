@@ -240,8 +240,10 @@ class MultibodySystem:
         self._nj = self._nb - 1
         self._np = 7 + self._nj
         self._nv = 6 + self._nj
-        self._zero_j = _ro(np.zeros(self._nj))
-        self._zero_v = _ro(np.zeros(self._nv))
+        # writable (never written) so that every call presents the kernels the same types
+        self._zero_j = np.zeros(self._nj)
+        self._zero_v = np.zeros(self._nv)
+        self._entry: dict[object, object] = {}  # kernel -> compiled entry point (a cache)
 
     # ---------------------------------------------------------------- sizes and data
     @property
@@ -284,8 +286,30 @@ class MultibodySystem:
         return f"MultibodySystem({self._vehicle.name!r}: {names})"
 
     # ---------------------------------------------------------------- validation
+    def _call(self, kern, *args):
+        """Call a compiled kernel, skipping numba's type dispatch after the first call.
+
+        The arguments always have the same types here (C-contiguous writable float64
+        arrays, the tree), so the compiled entry point of the first call is reused; if numba
+        does not expose it, the dispatcher is used.
+        """
+        ep = self._entry.get(kern)
+        if ep is not None:
+            return ep(*args)
+        out = kern(*args)
+        try:
+            from numba import typeof
+
+            ep = kern.overloads[tuple(typeof(a) for a in args)].entry_point
+        except Exception:
+            ep = kern
+        self._entry[kern] = ep
+        return out
+
     def _vec(self, x: object, n: int, name: str) -> np.ndarray:
         arr = np.asarray(x, dtype=float)
+        if not (arr.flags.c_contiguous and arr.flags.writeable):
+            arr = np.array(arr, dtype=float)
         if arr.shape != (n,):
             raise ModelError(f"{name} must have shape ({n},), got {arr.shape}")
         if not np.isfinite(arr).all():
@@ -441,13 +465,13 @@ class MultibodySystem:
         only.
         """
         p = self._p(p)
-        return _k.mass_matrix_k(self._tree, p[7:])
+        return self._call(_k.mass_matrix_k, self._tree, p[7:])
 
     def kinetic_energy(self, p: np.ndarray, v: np.ndarray) -> float:
         """Kinetic energy T = v^T M v / 2 [J]."""
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
-        return float(0.5 * v @ _k.mass_matrix_k(self._tree, p[7:]) @ v)
+        return float(0.5 * v @ self._call(_k.mass_matrix_k, self._tree, p[7:]) @ v)
 
     def potential_energy(self, p: np.ndarray) -> float:
         """Potential energy [J]: gravity ``-g sum_b m_b z_b`` (NED z down) plus joint springs
@@ -493,20 +517,20 @@ class MultibodySystem:
         included here (they are in ``potential_energy`` and ``forward_dynamics``).
         """
         p = self._p(p)
-        return _k.gravity_k(self._tree, p[3:7], p[7:])
+        return self._call(_k.gravity_k, self._tree, p[3:7], p[7:])
 
     def coriolis(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(p, v) v (n_v,) [N, N m]: Coriolis, centrifugal and gyroscopic forces (compiled
         RNEA with zero acceleration and no gravity; Featherstone 2008, sec. 5.3 and 9.2)."""
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
-        return _k.coriolis_k(self._tree, p[7:], v)
+        return self._call(_k.coriolis_k, self._tree, p[7:], v)
 
     def bias(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(p, v) v + g(p) (n_v,) [N, N m] in one compiled RNEA pass."""
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
-        return _k.bias_k(self._tree, p[3:7], p[7:], v)
+        return self._call(_k.bias_k, self._tree, p[3:7], p[7:], v)
 
     def generalized_force(self, p: np.ndarray, wrenches: np.ndarray) -> np.ndarray:
         """Generalized force (n_v,) ``sum_b J_b^T [F_b; M_b]`` of loads on the bodies.
@@ -572,7 +596,7 @@ class MultibodySystem:
         v = self._vec(v, self._nv, "v")
         tau = self._zero_j if tau is None else self._vec(tau, self._nj, "tau")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
-        out = _k.forward_dynamics_k(self._tree, p[3:7], p[7:], v, tau, ext)
+        out = self._call(_k.forward_dynamics_k, self._tree, p[3:7], p[7:], v, tau, ext)
         if not np.isfinite(out[0]):
             lam = np.linalg.eigvalsh(self.mass_matrix(p))[0]
             raise ModelError("mass matrix is not positive definite at this configuration "
@@ -615,7 +639,167 @@ class MultibodySystem:
         v = self._vec(v, self._nv, "v")
         thdd = self._vec(theta_dd, self._nj, "theta_dd")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
-        a, tau = _k.prescribed_dynamics_k(self._tree, p[3:7], p[7:], v, thdd, ext)
+        a, tau = self._call(_k.prescribed_dynamics_k, self._tree, p[3:7], p[7:], v, thdd, ext)
         if not np.isfinite(a[0]):
             raise ModelError("the fuselage composite inertia is not positive definite")
         return PrescribedResult(vdot_fuselage=a, joint_torques=tau)
+
+    # ---------------------------------------------------------------- Boltzmann-Hamel form
+    def velocity_basis(self, p: np.ndarray) -> np.ndarray:
+        """Phi(p) (n_p, n_v): ``p_dot = Phi(p) v`` (columns are the quasi-velocity fields).
+
+        ``Phi = blockdiag(C_nb(q), Q(q) / 2, I)`` with ``Q(q) w = q (x) (0, w)``; C_nb uses
+        the quadratic (unnormalised) formula of DESIGN.md, exact on unit quaternions.
+        """
+        p = self._p(p)
+        return self._phi(p)
+
+    def _phi(self, p: np.ndarray) -> np.ndarray:
+        q0, q1, q2, q3 = p[3:7]
+        Phi = np.zeros((self._np, self._nv))
+        Phi[0:3, 0:3] = [
+            [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3),
+             2 * (q1 * q3 + q0 * q2)],
+            [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3,
+             2 * (q2 * q3 - q0 * q1)],
+            [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1),
+             q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
+        ]
+        Phi[3:7, 3:6] = 0.5 * np.array([[-q1, -q2, -q3], [q0, -q3, q2], [q3, q0, -q1],
+                                        [-q2, q1, q0]])
+        Phi[7:, 6:] = np.eye(self._nj)
+        return Phi
+
+    def hamel_coefficients(self, p: np.ndarray) -> np.ndarray:
+        """Hamel coefficients Gamma (n_v, n_v, n_v) of the quasi-velocities at p.
+
+        Index convention: ``Gamma[r, j, k]`` is the r-th component of the Lie bracket of the
+        j-th and k-th quasi-velocity fields, ``[X_j, X_k] = sum_r Gamma[r, j, k] X_r`` with
+        ``X_k`` the k-th column of ``Phi(p)`` and ``[X, Y] = (dY/dp) X - (dX/dp) Y``.
+        ``Gamma`` is antisymmetric in (j, k). (These are Greenwood's gamma^r_{jk} of
+        "Advanced Dynamics", 2003, sec. 4.4, with the sign of the vector-field bracket; for
+        body-axis fuselage velocities they are the structure constants of se(3) and zero
+        for the joint rates, independent of p.)
+
+        Computed from the definition: the derivatives of Phi, a polynomial of degree 2 in
+        q, are exact central differences with unit step, and the bracket is expressed in
+        the basis by least squares (it is tangent to the configuration manifold; a
+        residual above 1e-9 raises ModelError).
+
+        The equations of motion read (Hamel's form, Greenwood 2003 eq. 4.168 in this
+        convention) ``d/dt(dT/dv_r) - sum_jk Gamma[k, j, r] v_j dT/dv_k - X_r(T) = Q_r``.
+        """
+        p = self._p(p)
+        return self._hamel(p)
+
+    def _hamel(self, p: np.ndarray) -> np.ndarray:
+        Phi = self._phi(p)
+        n_p, n_v = self._np, self._nv
+        dPhi = np.zeros((n_p, n_v, n_p))  # dPhi[:, k, i] = d(column k)/dp_i
+        for i in range(3, 7):
+            e = np.zeros(n_p)
+            e[i] = 1.0
+            dPhi[:, :, i] = 0.5 * (self._phi(p + e) - self._phi(p - e))
+        # bracket[:, j, k] = dPhi_k . Phi_j - dPhi_j . Phi_k
+        D = np.einsum("akn,nj->ajk", dPhi, Phi)  # (dX_k/dp) X_j
+        br = D - D.transpose(0, 2, 1)
+        sol, *_ = np.linalg.lstsq(Phi, br.reshape(n_p, -1), rcond=None)
+        res = np.abs(Phi @ sol - br.reshape(n_p, -1)).max()
+        if res > 1e-9 * max(1.0, float(np.abs(br).max())):
+            raise ModelError(f"Lie bracket not in the span of the velocity fields "
+                             f"(residual {res:.2e}); is the quaternion unit?")
+        return sol.reshape(n_v, n_v, n_v)
+
+    def _spatial_inertias(self) -> np.ndarray:
+        t = self._tree
+        G = np.zeros((self._nb, 6, 6))
+        for b in range(self._nb):
+            hx = _skew(t.h[b])
+            G[b, 0:3, 0:3] = t.mass[b] * np.eye(3)
+            G[b, 0:3, 3:6] = -hx
+            G[b, 3:6, 0:3] = hx
+            G[b, 3:6, 3:6] = t.Io[b]
+        return G
+
+    def mass_matrix_derivatives(self, p: np.ndarray) -> np.ndarray:
+        """dM/dtheta (n_j, n_v, n_v), from the analytic Jacobian derivatives.
+
+        ``dM/dtheta_k = sum_b dJ_b^T G_b J_b + J_b^T G_b dJ_b`` with ``G_b`` the spatial
+        inertia about body b's frame origin and ``dJ_b = dJ_b/dtheta_k``
+        (``kernels.jacobian_derivatives_k``). M does not depend on r or q.
+        """
+        p = self._p(p)
+        return self._dM(p[7:])
+
+    def _dM(self, theta: np.ndarray) -> np.ndarray:
+        J = _k.body_jacobians_k(self._tree, theta)
+        dJ = _k.jacobian_derivatives_k(self._tree, theta)
+        G = self._spatial_inertias()
+        A = np.einsum("bkxi,bxy,byj->kij", dJ, G, J)
+        return A + A.transpose(0, 2, 1)
+
+    def coriolis_hamel(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(p, v) v (n_v,) from the Boltzmann-Hamel equations (reference, numpy).
+
+        ``(C v)_r = (M_dot v)_r - v^T (dM/dtheta_r) v / 2 - sum_jk Gamma[k, j, r] v_j P_k``
+        with ``P = M v``, ``M_dot = sum_k dM/dtheta_k theta_dot_k`` and the last-but-one
+        term only in the joint rows (Greenwood 2003, sec. 4.4; SPEC.md section 3).
+        """
+        p = self._p(p)
+        v = self._vec(v, self._nv, "v")
+        M = self._call(_k.mass_matrix_k, self._tree, p[7:])
+        dM = self._dM(p[7:])
+        G = self._hamel(p)
+        P = M @ v
+        out = np.einsum("kij,k,j->i", dM, v[6:], v)
+        out[6:] -= 0.5 * np.einsum("i,kij,j->k", v, dM, v)
+        out -= np.einsum("kjr,j,k->r", G, v, P)
+        return out
+
+    def coriolis_newton_euler(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(p, v) v (n_v,) by Newton-Euler projection (reference, numpy).
+
+        ``sum_b J_b^T [m_b (J_dot_v,b v + w_b x v_b); I_b J_dot_w,b v + w_b x I_b w_b]`` with
+        each body's CoM Jacobian J_b in its own axes and ``J_dot = sum_k dJ/dtheta_k
+        theta_dot_k`` (Kane & Levinson, "Dynamics: Theory and Applications", 1985, ch. 6;
+        SPEC.md section 3).
+        """
+        p = self._p(p)
+        v = self._vec(v, self._nv, "v")
+        t = self._tree
+        Jo = _k.body_jacobians_k(t, p[7:])
+        dJo = _k.jacobian_derivatives_k(t, p[7:])
+        out = np.zeros(self._nv)
+        for b in range(self._nb):
+            cx = _skew(t.com[b])
+            J = Jo[b].copy()
+            J[0:3] -= cx @ Jo[b, 3:6]
+            Jd = np.einsum("kxi,k->xi", dJo[b], v[6:])
+            Jd[0:3] -= cx @ Jd[3:6]
+            vb = J[0:3] @ v
+            wb = J[3:6] @ v
+            f = t.mass[b] * (Jd[0:3] @ v + np.cross(wb, vb))
+            n = t.Ic[b] @ (Jd[3:6] @ v) + np.cross(wb, t.Ic[b] @ wb)
+            out += J[0:3].T @ f + J[3:6].T @ n
+        return out
+
+    def coriolis_matrix(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(p, v) (n_v, n_v) built Christoffel-style, with ``C v = coriolis(p, v)`` and
+        ``M_dot - 2 C`` skew-symmetric.
+
+        ``C = C1 + C2``: ``C1_rk = sum_j (d_j M_rk + d_k M_rj - d_r M_jk) v_j / 2`` (Christoffel
+        symbols of the first kind along the quasi-velocity fields, nonzero only for joint
+        directions) and the skew gyroscopic part ``C2_rj = -sum_k Gamma[k, j, r] P_k`` with
+        ``P = M v`` (Hamel term; cf. Featherstone 2008 sec. 9.2 and Greenwood 2003 sec. 4.4).
+        """
+        p = self._p(p)
+        v = self._vec(v, self._nv, "v")
+        nv, nj = self._nv, self._nj
+        dM = np.zeros((nv, nv, nv))  # dM[j] = derivative along X_j
+        dM[6:] = self._dM(p[7:])
+        C1 = 0.5 * (np.einsum("jrk,j->rk", dM, v) + np.einsum("krj,j->rk", dM, v)
+                    - np.einsum("rjk,j->rk", dM, v))
+        P = self._call(_k.mass_matrix_k, self._tree, p[7:]) @ v
+        C2 = -np.einsum("kjr,k->rj", self._hamel(p), P)
+        del nj
+        return C1 + C2
