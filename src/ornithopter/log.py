@@ -550,6 +550,19 @@ class FlightLog:
     def __delattr__(self, name: str) -> None:
         raise AttributeError(f"FlightLog is immutable (cannot delete {name!r})")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickling (e.g. Dask workers) rebuilds the log through the validating constructor
+        return (
+            FlightLog,
+            (
+                np.array(self._t),
+                {k: np.array(v) for k, v in self._channels.items()},
+                dict(self._units),
+                dict(self._frames),
+                _thaw_json(self._meta),
+            ),
+        )
+
     # ---- construction -------------------------------------------------------------
     @classmethod
     def from_arrays(

@@ -136,6 +136,17 @@ def test_log_is_immutable_and_never_aliases_inputs():
         hash(log)
 
 
+def test_pickle_and_copy_round_trip():
+    import copy
+    import pickle
+
+    log = FlightLog.from_arrays([0.0, 0.5], {"q": [1.0, np.nan], "lift": [2.0, 3.0]},
+                                units={"lift": "N"}, frames={"lift": "body"}, meta={"k": [1]})
+    back = pickle.loads(pickle.dumps(log))
+    assert back == log and not back["q"].flags.writeable
+    assert copy.deepcopy(log) == log
+
+
 def test_meta_must_be_json_and_is_frozen():
     log = FlightLog.from_arrays([0.0], {}, meta={"seed": 3, "tags": ["a", "b"], "d": {"k": 1}})
     assert log.meta["tags"] == ("a", "b") and log.meta["d"]["k"] == 1
@@ -252,6 +263,19 @@ def test_pandas_round_trip_and_from_pandas_column_t():
     assert FlightLog.from_pandas(df2, units={"q": "deg/s"})["q"][1] == pytest.approx(math.pi / 180)
     with pytest.raises(LogError, match="no time"):
         FlightLog.from_pandas(pd.DataFrame({"q": [1.0]}))
+
+
+def test_data_package_exports_lazily():
+    import ornithopter as orn
+    from ornithopter.data.io import read_log, validate_log
+
+    assert orn.read_log is read_log and orn.data.read_log is read_log
+    assert orn.data.validate_log is validate_log and orn.data.FlightLog is FlightLog
+    with pytest.raises(AttributeError):
+        orn.data.no_such_function  # noqa: B018
+    code = "import ornithopter.data, sys; print('pandas' in sys.modules, 'h5py' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
 
 
 def test_import_log_is_light():
