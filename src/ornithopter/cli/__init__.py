@@ -70,6 +70,14 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(exc, click.ClickException):
             typer.echo(f"error: {exc.format_message()}", err=True)
             return 2
+        # typer >= 0.2x vendors its own click (typer._click): match its classes by name
+        names = {c.__name__ for c in type(exc).__mro__}
+        if "Abort" in names:
+            typer.echo("error: aborted", err=True)
+            return 130
+        if "ClickException" in names and hasattr(exc, "format_message"):
+            typer.echo(f"error: {exc.format_message()}", err=True)
+            return 2
         raise
     return 0
 
