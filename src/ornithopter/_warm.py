@@ -13,6 +13,7 @@ import time
 _WARMERS: tuple[str, ...] = (
     "ornithopter.multibody",
     "ornithopter.aero",
+    "ornithopter.sysid.oem",
 )
 
 

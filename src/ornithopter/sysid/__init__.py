@@ -21,10 +21,10 @@ _EXPORTS: dict[str, str] = {
     "Candidates": "ornithopter.sysid.structure",
     "polynomial_candidates": "ornithopter.sysid.structure",
     "harmonic_candidates": "ornithopter.sysid.structure",
-    "output_error": "ornithopter.sysid.output_error",
-    "OutputErrorResult": "ornithopter.sysid.output_error",
-    "Manoeuvre": "ornithopter.sysid.output_error",
-    "LinearStateSpaceModel": "ornithopter.sysid.output_error",
+    "output_error": "ornithopter.sysid.oem",
+    "OutputErrorResult": "ornithopter.sysid.oem",
+    "Manoeuvre": "ornithopter.sysid.oem",
+    "LinearStateSpaceModel": "ornithopter.sysid.oem",
     "frequency": "ornithopter.sysid.frequency",
 }
 

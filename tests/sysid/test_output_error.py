@@ -1,0 +1,179 @@
+"""Output error: linear adapter, sensitivities, exact recovery, manoeuvres, bounds, Monte Carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from ornithopter.errors import IdentificationError
+from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, lesq, output_error
+
+from .conftest import SP_TRUE, elevator_input, short_period_matrices, simulate_sp
+
+NAMES = ("Z_a", "M_a", "M_q", "M_d")
+MODEL = LinearStateSpaceModel(short_period_matrices, 4, 2, names=NAMES)
+TRUE = np.array([SP_TRUE["Z_a"], SP_TRUE["M_a"], SP_TRUE["M_q"], SP_TRUE["M_d"]])
+SIGMA = np.array([0.003, 0.015])  # measurement noise: alpha [rad], q [rad/s]
+
+
+def _record(n=400, dt=0.02):
+    t = np.arange(n) * dt
+    u = elevator_input(t)
+    return t, u, simulate_sp(TRUE, t, u)
+
+
+def test_linear_adapter_matches_independent_simulation():
+    t, u, x = _record()
+    y = MODEL.simulate(TRUE, Manoeuvre(t, u, x), np.zeros(2))
+    np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-14)
+    x0 = np.array([0.05, -0.1])
+    np.testing.assert_allclose(MODEL.simulate(TRUE, Manoeuvre(t, u, x), x0),
+                               simulate_sp(TRUE, t, u, x0), atol=1e-13)
+
+
+def test_forward_sensitivities_match_central_differences():
+    t, u, x = _record()
+    man = Manoeuvre(t, u, x)
+    x0 = np.array([0.02, 0.05])
+    y, dy, dx0 = MODEL.simulate_sensitivity(TRUE, man, x0)
+    np.testing.assert_allclose(y, MODEL.simulate(TRUE, man, x0), atol=1e-14)
+    for j in range(4):
+        h = 1e-6 * abs(TRUE[j])
+        tp, tm = TRUE.copy(), TRUE.copy()
+        tp[j] += h
+        tm[j] -= h
+        fd = (simulate_sp(tp, t, u, x0) - simulate_sp(tm, t, u, x0)) / (2 * h)
+        np.testing.assert_allclose(dy[:, :, j], fd, atol=1e-7 * np.max(np.abs(fd)))
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = 1e-6
+        fd = (simulate_sp(TRUE, t, u, x0 + e) - simulate_sp(TRUE, t, u, x0 - e)) / 2e-6
+        np.testing.assert_allclose(dx0[:, :, i], fd, atol=1e-7)
+
+
+@pytest.mark.parametrize("sensitivity", ["model", "central"])
+def test_noise_free_recovery(sensitivity):
+    t, u, x = _record()
+    res = output_error(MODEL, Manoeuvre(t, u, x), TRUE * 1.3, sensitivity=sensitivity)
+    np.testing.assert_allclose(res.theta, TRUE, rtol=1e-8)
+    assert res.converged and res.iterations < 20
+    assert res.names == NAMES
+    assert res.n_simulations > res.iterations
+    if sensitivity == "central":
+        assert res.n_simulations >= 8 * res.iterations  # 2 n_p runs per iteration
+
+
+def test_plain_callable_model_with_finite_differences():
+    t, u, x = _record()
+
+    def model(theta, man, x0):
+        return simulate_sp(theta, man.t, man.u[:, 0])
+
+    res = output_error(model, Manoeuvre(t, u, x), TRUE * 0.8, names=NAMES)
+    np.testing.assert_allclose(res.theta, TRUE, rtol=1e-7)
+
+
+def test_several_manoeuvres_with_initial_states_and_biases():
+    t, u, _ = _record()
+    x0s = [np.array([0.05, -0.2]), np.array([-0.03, 0.1])]
+    biases = [np.array([0.01, -0.02]), np.array([-0.005, 0.03])]
+    mans = []
+    for k, (x0, b) in enumerate(zip(x0s, biases)):
+        uk = u if k == 0 else -0.5 * u[::-1]
+        mans.append(Manoeuvre(t, uk, simulate_sp(TRUE, t, uk[:, None][:, 0], x0) + b,
+                              x0=np.zeros(2), name=f"m{k}"))
+    res = output_error(MODEL, mans, TRUE * 1.2, estimate_x0=True, estimate_bias=True)
+    np.testing.assert_allclose(res.theta, TRUE, rtol=1e-8)
+    for k in range(2):
+        np.testing.assert_allclose(res.x0[k], x0s[k], atol=1e-9)
+        np.testing.assert_allclose(res.bias[k], biases[k], atol=1e-9)
+    assert res.cov.shape == (4 + 2 * 4, 4 + 2 * 4)
+    assert "converged" in res.report()
+
+
+def test_bounds_are_respected():
+    t, u, x = _record()
+    x = x + SIGMA * np.random.default_rng(5).standard_normal(x.shape)
+    lo = np.array([-10.0, -20.0, -2.0, -30.0])  # M_q = -2.5 lies below its bound -2.0
+    hi = np.array([0.0, 0.0, 0.0, 0.0])
+    res = output_error(MODEL, Manoeuvre(t, u, x), np.array([-1.0, -10.0, -1.5, -10.0]),
+                       bounds=(lo, hi))
+    assert np.all(res.theta >= lo) and np.all(res.theta <= hi)
+    assert res.theta[2] == pytest.approx(-2.0)
+    free = output_error(MODEL, Manoeuvre(t, u, x), np.array([-1.0, -10.0, -1.5, -10.0]))
+    assert free.theta[2] < -2.0  # the bound was active
+    with pytest.raises(IdentificationError):
+        output_error(MODEL, Manoeuvre(t, u, x), TRUE, bounds=(lo, hi))  # start outside
+
+
+def test_errors():
+    t, u, x = _record()
+    man = Manoeuvre(t, u, x)
+    with pytest.raises(IdentificationError):
+        output_error(MODEL, [], TRUE)
+    with pytest.raises(IdentificationError):
+        output_error(MODEL, man, TRUE, noise_cov="tridiagonal")
+    with pytest.raises(IdentificationError):
+        Manoeuvre(t[::-1], u, x)
+    with pytest.raises(TypeError):
+        output_error(MODEL, man, TRUE, tolerance=1e-3)
+
+    def dead(theta, m, x0):  # the 4th parameter does not affect the outputs
+        return simulate_sp(np.r_[theta[:3], -15.0], m.t, m.u[:, 0])
+
+    with pytest.raises(IdentificationError, match=r"not identifiable|singular"):
+        output_error(dead, man, TRUE)
+
+
+def test_equation_error_and_output_error_agree_on_clean_data():
+    # smooth input so that the derivative from a fine record is accurate
+    dt = 0.002
+    t = np.arange(5000) * dt
+    u = 0.05 * np.sin(2 * np.pi * 0.5 * t) + 0.03 * np.sin(2 * np.pi * 1.7 * t + 1.0)
+    x = simulate_sp(TRUE, t, u)
+    oe = output_error(MODEL, Manoeuvre(t, u, x), TRUE * 1.2)
+    # equation error on the q equation: q_dot = M_a alpha + M_q q + M_d de
+    qdot = np.gradient(x[:, 1], dt, edge_order=2)
+    # held (ZOH) input: the centred difference sees the mean of the two held values
+    u_mid = np.r_[u[0], 0.5 * (u[1:] + u[:-1])]
+    ee = lesq(np.column_stack([x[:, 0], x[:, 1], u_mid])[1:-1], qdot[1:-1])
+    np.testing.assert_allclose(ee.theta, oe.theta[1:], rtol=1e-4)
+    np.testing.assert_allclose(oe.theta, TRUE, rtol=1e-8)
+
+
+def _mc(noise_fn, n_rep, seed):
+    t, u, x = _record(n=300, dt=0.02)
+    rng = np.random.default_rng(seed)
+    est, se, sec = [], [], []
+    for _ in range(n_rep):
+        z = x + noise_fn(rng, x.shape)
+        r = output_error(MODEL, Manoeuvre(t, u, z), TRUE * 1.1)
+        est.append(r.theta)
+        se.append(r.std_err)
+        sec.append(r.std_err_corrected)
+    return np.array(est), np.array(se), np.array(sec)
+
+
+
+
+def test_monte_carlo_white_noise_cramer_rao():
+    est, se, _ = _mc(lambda rng, shape: SIGMA * rng.standard_normal(shape), 200, 77)
+    spread = est.std(axis=0, ddof=1)
+    ratio = spread / se.mean(axis=0)
+    assert np.all(np.abs(ratio - 1) < 0.25), ratio
+    cover = (np.abs(est - TRUE) <= 1.959964 * se).mean(axis=0)
+    assert np.all((cover >= 0.88) & (cover <= 0.99)), cover
+
+
+def test_monte_carlo_coloured_noise_corrected_bounds():
+    def noise(rng, shape):
+        return lfilter([1.0], [1.0, -0.7], SIGMA * rng.standard_normal(shape), axis=0)
+
+    est, se, sec = _mc(noise, 200, 78)
+    spread = est.std(axis=0, ddof=1)
+    ratio = spread / sec.mean(axis=0)
+    assert np.all(np.abs(ratio - 1) < 0.25), ratio
+    cover = (np.abs(est - TRUE) <= 1.959964 * sec).mean(axis=0)
+    assert np.all((cover >= 0.88) & (cover <= 0.99)), cover
+    assert np.all(spread / se.mean(axis=0) > 1.3)  # the white bound is too optimistic
