@@ -265,7 +265,7 @@ def discretize(
         (named ``u_prev:<input>``).
     steps_per_sample : int, optional
         Magnus steps per sample interval (each of the two pieces when τ > 0); default
-        max(2, ⌈2 n_t / K⌉).
+        max(4, ⌈8 n_t / K⌉) (Magnus-4 steps of at most T / (8 n_t)).
     method : {"magnus2", "magnus4", "magnus6"}
         Magnus integrator.
 
@@ -302,7 +302,7 @@ def discretize(
         raise ModelError(f"delay must lie in [0, {h:.6g}] s (one sample), got {delay}")
     tau = min(tau, h)
     if steps_per_sample is None:
-        steps_per_sample = max(2, int(np.ceil(2 * ltp.n_t / K)))
+        steps_per_sample = max(4, int(np.ceil(8 * ltp.n_t / K)))
     if int(steps_per_sample) != steps_per_sample or steps_per_sample < 1:
         raise ModelError(f"steps_per_sample must be a positive integer, got {steps_per_sample}")
     steps_per_sample = int(steps_per_sample)
