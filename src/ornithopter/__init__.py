@@ -30,8 +30,8 @@ _EXPORTS: dict[str, str] = {
     "write_log": "ornithopter.data",
     "FlightModel": "ornithopter.sim",
     "simulate": "ornithopter.sim",
-    "trim": "ornithopter.linear",
-    "linearize": "ornithopter.linear",
+    "trim": "ornithopter.linear.trim",
+    "linearize": "ornithopter.linear.linearize",
     "floquet": "ornithopter.linear",
 }
 _SUBMODULES = {
