@@ -28,7 +28,7 @@ def stroke_positions(veh: Vehicle, phase: float | None, *, wing_angle: float | N
     Parameters
     ----------
     veh : Vehicle
-        Needs joints with roles "wing_right" and "wing_left".
+        Its joints with roles "wing_right" / "wing_left" (at least one) are set.
     phase : float or None
         Stroke phase [-] (0 = top of the stroke, DESIGN.md); None puts the wings at the
         stroke's mean angle (the reference configuration).
@@ -44,13 +44,17 @@ def stroke_positions(veh: Vehicle, phase: float | None, *, wing_angle: float | N
     p[3] = 1.0
     if wing_angle is None:
         wing_angle = veh.stroke.mean if phase is None else float(veh.stroke.angle(phase))
+    found = 0
     for role in _WING_ROLES:
         try:
             k = veh.joint_index(role)
         except KeyError:
-            raise VehicleError(f"no joint with role {role!r}", file=veh.source or None,
-                               field="bodies[].joint.role") from None
+            continue
         p[7 + k] = wing_angle
+        found += 1
+    if not found:
+        raise VehicleError("no joint with role 'wing_right' or 'wing_left'",
+                           file=veh.source or None, field="bodies[].joint.role")
     return p
 
 
