@@ -166,6 +166,14 @@ def test_csv_bad_middle_line_is_an_error_naming_line_and_column(tmp_path):
         orn.read_log(p)
 
 
+def test_csv_crlf_bom_and_comments(tmp_path):
+    p = _write(tmp_path, b"\xef\xbb\xbf# a tool\r\nt [s],q [deg/s]\r\n0,90\r\n1,180\r\n")
+    log = orn.read_log(p)
+    assert list(log.t) == [0.0, 1.0] and log["q"][1] == pytest.approx(math.pi)
+    with pytest.raises(LogError, match=r"line 2: not UTF-8"):
+        orn.read_log(_write(tmp_path, b"# ok\n\xff\xfe,q\n0,1\n"))
+
+
 def test_csv_empty_fields_are_nan_multirate(tmp_path):
     log = orn.read_log(_write(tmp_path, "t,q,u\n0,1,\n1,,5\n2,3,\n"))
     assert np.isnan(log["q"][1]) and np.isnan(log["u"][0])

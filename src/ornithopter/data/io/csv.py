@@ -8,8 +8,8 @@ Layout written by :func:`write_csv`::
     t [s],q [rad/s],acc_z [m/s^2],...
     0.0,0.01,-9.81,...
 
-Values are written with Python's shortest round-trip representation (``repr``), so
-reading a written file gives back the same float64 bits; NaN ("not sampled") is written
+Values are written in their shortest round-trip decimal form (pyarrow's CSV writer),
+so reading a written file gives back the same float64 bits; NaN ("not sampled") is written
 as an empty field. The reader accepts foreign CSV files too: any delimiter among ``,``
 ``;`` tab, header fields with or without ``[unit]``, leading ``#`` comment lines, and
 a truncated last line (a logger that lost power: too few fields, a field that is not a
@@ -79,71 +79,78 @@ def read_csv(path: str | Path) -> RawTable:
     except OSError as exc:
         raise LogError(f"{src}: cannot read ({exc.strerror or exc})") from exc
     raw = raw.rstrip(b"\x00")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise LogError(
-            f"{src}: not a text (UTF-8) CSV file ({exc.reason} at byte {exc.start})"
-        ) from exc
-    if "\x00" in text:
+    if b"\x00" in raw:
         raise LogError(f"{src}: binary data (NUL bytes) in a CSV file")
-    lines = text.splitlines()
-    ends_with_newline = text.endswith(("\n", "\r"))
+    ends_with_newline = raw.endswith((b"\n", b"\r"))
     frames: dict[str, str] = {}
     meta: dict[str, Any] = {}
-    i = 0
-    while i < len(lines) and (lines[i].startswith("#") or not lines[i].strip()):
-        line = lines[i]
-        for key in ("frames", "meta"):
-            prefix = f"# {key} = "
-            if line.startswith(prefix):
-                try:
-                    value = json.loads(line[len(prefix):])
-                except json.JSONDecodeError as exc:
-                    raise LogError(
-                        f"{src}, line {i + 1}: bad JSON in '# {key}' ({exc.msg})"
-                    ) from exc
-                if not isinstance(value, dict):
-                    raise LogError(f"{src}, line {i + 1}: '# {key}' must be a JSON object")
-                (frames if key == "frames" else meta).update(value)
-        i += 1
-    if i >= len(lines):
+    pos = 3 if raw.startswith(b"\xef\xbb\xbf") else 0  # UTF-8 byte-order mark
+    lineno = 0
+    header_line = None
+    while pos < len(raw):
+        nl = raw.find(b"\n", pos)
+        stop = len(raw) if nl < 0 else nl
+        try:
+            line = raw[pos:stop].decode("utf-8").rstrip("\r")
+        except UnicodeDecodeError as exc:
+            raise LogError(
+                f"{src}, line {lineno + 1}: not UTF-8 text ({exc.reason} at byte "
+                f"{pos + exc.start})"
+            ) from exc
+        lineno += 1
+        pos = stop + 1
+        if line.startswith("#") or not line.strip():
+            for key in ("frames", "meta"):
+                prefix = f"# {key} = "
+                if line.startswith(prefix):
+                    try:
+                        value = json.loads(line[len(prefix):])
+                    except json.JSONDecodeError as exc:
+                        raise LogError(
+                            f"{src}, line {lineno}: bad JSON in '# {key}' ({exc.msg})"
+                        ) from exc
+                    if not isinstance(value, dict):
+                        raise LogError(f"{src}, line {lineno}: '# {key}' must be a JSON object")
+                    (frames if key == "frames" else meta).update(value)
+            continue
+        header_line = line
+        break
+    if header_line is None:
         raise LogError(f"{src}: no header line (empty CSV file)")
-    header_line = lines[i]
     delim = _detect_delimiter(header_line)
     try:
         header = next(_csv.reader([header_line], delimiter=delim))
     except _csv.Error as exc:
-        raise LogError(f"{src}, line {i + 1}: malformed header ({exc})") from exc
+        raise LogError(f"{src}, line {lineno}: malformed header ({exc})") from exc
     names: list[str] = []
     units: dict[str, str | None] = {}
     for j, field in enumerate(header):
         name, unit = _split_header_field(field)
         if not name:
-            raise LogError(f"{src}, line {i + 1}: empty column name in column {j + 1}")
+            raise LogError(f"{src}, line {lineno}: empty column name in column {j + 1}")
         if name in units:
-            raise LogError(f"{src}, line {i + 1}: duplicated column {name!r}")
+            raise LogError(f"{src}, line {lineno}: duplicated column {name!r}")
         names.append(name)
         units[name] = unit
-    data_lines = lines[i + 1:]
-    first_data = i + 2  # 1-based line number of data_lines[0]
-    while data_lines and not data_lines[-1].strip():
-        data_lines.pop()
+    first_data = lineno + 1  # 1-based line number of the first data line
+    body = raw[pos:].rstrip()
     ncol = len(names)
-    if data_lines:
-        last = data_lines[-1]
+    if body:
+        k = body.rfind(b"\n")
+        last = body[k + 1:].decode("utf-8", "replace")
         # without a final newline, a last line ending in a delimiter was cut after it
         cut = not ends_with_newline and last.rstrip().endswith(delim)
         if cut or not _line_ok(last, delim, ncol):
+            last_no = first_data + body.count(b"\n")
             warnings.warn(
-                f"{src}, line {first_data + len(data_lines) - 1}: truncated last line dropped "
+                f"{src}, line {last_no}: truncated last line dropped "
                 f"({'no final newline, ' if not ends_with_newline else ''}"
                 f"{len(last.split(delim))} of {ncol} fields: {last[:60]!r})",
                 LogWarning,
                 stacklevel=3,
             )
-            data_lines.pop()
-    values = _parse_rows(data_lines, delim, ncol, src, first_data)
+            body = body[:k].rstrip() if k >= 0 else b""
+    values = _parse_body(body, delim, ncol, src, first_data)
     columns = {name: values[:, j] for j, name in enumerate(names)}
     time = "t" if "t" in names else None
     return RawTable(src, columns, units, frames=frames, meta=meta, time=time)
@@ -166,38 +173,40 @@ def _line_ok(line: str, delim: str, ncol: int) -> bool:
     return True
 
 
-def _parse_rows(lines: list[str], delim: str, ncol: int, src: str, first: int) -> np.ndarray:
-    if not lines:
+def _parse_body(body: bytes, delim: str, ncol: int, src: str, first: int) -> np.ndarray:
+    if not body:
         return np.empty((0, ncol))
     import pandas as pd
 
+    n_lines = body.count(b"\n") + 1
+    # pandas raises on a line with too many fields and pads a short one with NaN: with
+    # no error and the exact total of delimiters, every line has exactly ncol fields
+    counts_ok = body.count(delim.encode()) == (ncol - 1) * n_lines
     # pandas >= 3 parses floats exactly by default (and deprecates the option)
     exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-    counts = np.fromiter((line.count(delim) for line in lines), dtype=np.int64, count=len(lines))
-    try:
-        if (counts != ncol - 1).any():
-            raise ValueError("field count")
-        df = pd.read_csv(
-            io.StringIO("\n".join(lines)),
-            sep=delim,
-            header=None,
-            names=list(range(ncol)),
-            dtype=np.float64,
-            **exact,
-            skip_blank_lines=False,
-            na_values=[""],
-            keep_default_na=False,
-            engine="c",
-            quoting=_csv.QUOTE_NONE,
-            index_col=False,
-        )
-        out = df.to_numpy(dtype=np.float64)
-        if out.shape != (len(lines), ncol):
-            raise ValueError("shape")
-        return out
-    except (ValueError, pd.errors.ParserError):
-        pass
+    if counts_ok:
+        try:
+            df = pd.read_csv(
+                io.BytesIO(body),
+                sep=delim,
+                header=None,
+                names=list(range(ncol)),
+                dtype=np.float64,
+                skip_blank_lines=False,
+                na_values=[""],
+                keep_default_na=False,
+                engine="c",
+                quoting=_csv.QUOTE_NONE,
+                index_col=False,
+                **exact,
+            )
+            out = df.to_numpy(dtype=np.float64)
+            if out.shape == (n_lines, ncol):
+                return out
+        except (ValueError, pd.errors.ParserError, UnicodeDecodeError):
+            pass
     # slow path: find and name the offending line and column
+    lines = body.decode("utf-8", "replace").split("\n")
     out = np.empty((len(lines), ncol))
     for k, line in enumerate(lines):
         fields = line.split(delim)
@@ -215,10 +224,6 @@ def _parse_rows(lines: list[str], delim: str, ncol: int, src: str, first: int) -
     return out
 
 
-def _fmt(x: float) -> str:
-    return "" if x != x else repr(x)
-
-
 def write_csv(log: FlightLog, path: str | Path) -> Path:
     """Write ``log`` to a CSV file atomically (see the module docstring for the layout).
 
@@ -233,18 +238,23 @@ def write_csv(log: FlightLog, path: str | Path) -> Path:
     -------
     pathlib.Path
     """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
     names = ["t", *log.channels]
     header = ",".join(f"{n} [{log.units[n]}]" for n in names)
     frames = {k: v for k, v in log.frames.items() if k != "t"}
-    data = np.column_stack([log[n] for n in names])
+    # NaN -> null -> empty field; pyarrow writes doubles in their shortest round-trip form
+    table = pa.table({f"c{j}": pa.array(np.asarray(log[n]), from_pandas=True)
+                      for j, n in enumerate(names)})
 
     def writer(tmp: Path) -> None:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(_MAGIC + "\n")
-            fh.write("# frames = " + json.dumps(frames, sort_keys=True) + "\n")
-            fh.write("# meta = " + meta_to_json(log.meta) + "\n")
-            fh.write(header + "\n")
-            for row in data.tolist():
-                fh.write(",".join(map(_fmt, row)) + "\n")
+        with open(tmp, "wb") as fh:
+            head = [_MAGIC, "# frames = " + json.dumps(frames, sort_keys=True),
+                    "# meta = " + meta_to_json(log.meta), header]
+            fh.write(("\n".join(head) + "\n").encode("utf-8"))
+            if len(log):
+                pacsv.write_csv(table, fh, pacsv.WriteOptions(include_header=False,
+                                                              quoting_style="none"))
 
     return atomic_write(path, writer)
