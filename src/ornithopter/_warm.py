@@ -11,8 +11,10 @@ import sys
 import time
 
 _WARMERS: tuple[str, ...] = (
+    "ornithopter.sim",
     "ornithopter.multibody",
     "ornithopter.aero",
+    "ornithopter.actuators",
     "ornithopter.sysid.oem",
 )
 

@@ -20,6 +20,9 @@ _EXPORTS: dict[str, str] = {
     "design_multisines": "inputs",
     "relative_peak_factor": "inputs",
     "schroeder_phases": "inputs",
+    "FlightModel": "flight",
+    "FlightParams": "flight",
+    "simulate": "simulate",
 }
 
 
@@ -27,10 +30,17 @@ def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         module = importlib.import_module(f"ornithopter.sim.{_EXPORTS[name]}")
         return getattr(module, name)
-    if name == "inputs":
-        return importlib.import_module("ornithopter.sim.inputs")
+    if name in ("inputs", "flight"):
+        return importlib.import_module(f"ornithopter.sim.{name}")
     raise AttributeError(f"module 'ornithopter.sim' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
     return sorted([*_EXPORTS, "inputs"])
+
+
+def warm() -> None:
+    """Compile the flight-model kernels (``make warm``)."""
+    from ornithopter.sim.flight import warm as _warm
+
+    _warm()

@@ -1,0 +1,511 @@
+"""The assembled flight model: multibody + aerodynamics + actuators, as one compiled RHS.
+
+State vector (``FlightModel.state_names``)::
+
+    x = [x, y, z (NED position of the reference point) [m],
+         q0, q1, q2, q3 (attitude q_nb),
+         u, v, w [m/s], p, q, r [rad/s] (fuselage quasi-velocities, body axes),
+         flap_freq [Hz], crank_phase [cycles],
+         <servo>_pos [rad], <servo>_rate [rad/s] for each servo]
+
+Inputs (``FlightModel.input_names``): ``throttle`` [0-1] and one command per servo
+(``elevator`` = tail pitch, ``rudder`` = tail roll, in the default vehicle) [rad].
+
+The wing and tail joints are *prescribed* (SPEC section 3): the crank phase fixes the wing
+angle, rate and acceleration through the stroke waveform, the servo states fix the tail
+angles, and :func:`~ornithopter.multibody.kernels.prescribed_dynamics_k` solves the six
+fuselage rows of M v_dot + C v + g = tau + a and returns the joint torques the actuators
+supply. Aerodynamic loads come from the strip wings, the tail plate and any active
+regression surface (:mod:`ornithopter.aero`) and enter as generalized forces
+a = sum_b J_b^T [F; M]. Wind (constant, gusts, pre-generated turbulence) is a table that
+the RHS interpolates, so a fixed-step integrator keeps its order; sensors are applied to the
+trajectory afterwards (:mod:`ornithopter.sensors`).
+
+One argument order everywhere: ``f(t, x, u, params)`` (DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ornithopter.actuators import ActuatorModel, actuator_rhs_k, validate_actuators
+from ornithopter.aero.atmosphere import isa_density_k
+from ornithopter.aero.model import (
+    AeroModel,
+    AeroTables,
+    aero_wrenches_k,
+    build_aero,
+    wind_in_bodies_k,
+)
+from ornithopter.aero.wind import WindField, wind_at_k
+from ornithopter.errors import ModelError
+from ornithopter.multibody import MultibodySystem
+from ornithopter.multibody.kernels import (
+    Tree,
+    body_poses_k,
+    body_velocities_k,
+    generalized_force_k,
+    prescribed_dynamics_k,
+)
+from ornithopter.sensors import validate_sensors
+from ornithopter.vehicle import Vehicle, load_vehicle
+
+__all__ = [
+    "N_BASE",
+    "FlightModel",
+    "FlightParams",
+    "flight_outputs_k",
+    "flight_rhs_k",
+]
+
+#: Number of rigid-body states before the actuator states (r 3, q 4, nu 3, omega 3).
+N_BASE = 13
+
+#: Names of the auxiliary outputs of :func:`flight_outputs_k` before the joint torques.
+AUX_NAMES = (
+    "udot", "vdot", "wdot", "pdot", "qdot", "rdot",
+    "aero_fx", "aero_fy", "aero_fz", "aero_mx", "aero_my", "aero_mz",
+    "wing_angle", "wing_rate", "rho",
+)
+
+
+class FlightParams(NamedTuple):
+    """Everything the compiled RHS needs, as arrays (``FlightModel.params``).
+
+    Attributes
+    ----------
+    tree : Tree
+        Packed multibody tree.
+    aero : AeroTables
+        Packed aerodynamic surfaces.
+    drive : (5,)
+        Flapping-drive parameters (gain, offset, tau, f_min, f_max).
+    wave_mean : float
+        Mean wing angle of the crank waveform [rad].
+    wave_a, wave_b : (K + 1,)
+        Fourier coefficients of the crank waveform [rad].
+    servo : (n_s, 5)
+        Servo parameters (wn, zeta, rate limit, lower, upper).
+    servo_joint : (n_s,) int64
+        Joint index each servo drives.
+    wing_joints : (n_w,) int64
+        Joint indices driven by the crank (both wings).
+    density : float
+        Air density [kg/m^3]; a negative value means ISA density at the altitude -z.
+    wind_t0, wind_dt : float
+        Start time and spacing of the wind table [s].
+    wind : (n_w, 3)
+        Wind table, NED [m/s] (held constant beyond its ends).
+    """
+
+    tree: Tree
+    aero: AeroTables
+    drive: np.ndarray
+    wave_mean: float
+    wave_a: np.ndarray
+    wave_b: np.ndarray
+    servo: np.ndarray
+    servo_joint: np.ndarray
+    wing_joints: np.ndarray
+    density: float
+    wind_t0: float
+    wind_dt: float
+    wind: np.ndarray
+
+
+@njit(cache=True)
+def _dcm_nb(q0, q1, q2, q3):
+    """C_nb of a unit quaternion (DESIGN.md formula)."""
+    C = np.empty((3, 3))
+    C[0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
+    C[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
+    C[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
+    C[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
+    C[1, 1] = 1.0 - 2.0 * (q1 * q1 + q3 * q3)
+    C[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
+    C[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
+    C[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
+    C[2, 2] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+    return C
+
+
+@njit(cache=True)
+def _evaluate(t, x, u, P, xdot, aux):
+    """Shared body of the RHS and the output function (fills xdot and aux)."""
+    nb = P.tree.mass.shape[0]
+    nj = nb - 1
+    ns = P.servo.shape[0]
+    n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+    q0, q1, q2, q3 = x[3] / n, x[4] / n, x[5] / n, x[6] / n
+    qn = np.empty(4)
+    qn[0], qn[1], qn[2], qn[3] = q0, q1, q2, q3
+    act = x[N_BASE:]
+    servo_u = np.empty(ns)
+    for i in range(ns):
+        servo_u[i] = u[1 + i]
+    act_dot, wing, servo = actuator_rhs_k(P.drive, P.wave_mean, P.wave_a, P.wave_b, P.servo,
+                                          act, u[0], servo_u)
+    theta = np.zeros(nj)
+    thd = np.zeros(nj)
+    thdd = np.zeros(nj)
+    for k in range(P.wing_joints.shape[0]):
+        j = P.wing_joints[k]
+        theta[j] = wing[0]
+        thd[j] = wing[1]
+        thdd[j] = wing[2]
+    for i in range(ns):
+        j = P.servo_joint[i]
+        theta[j] = servo[i, 0]
+        thd[j] = servo[i, 1]
+        thdd[j] = servo[i, 2]
+    v = np.empty(6 + nj)
+    for i in range(6):
+        v[i] = x[7 + i]
+    for k in range(nj):
+        v[6 + k] = thd[k]
+    C = _dcm_nb(q0, q1, q2, q3)
+    bv = body_velocities_k(P.tree, theta, v)
+    R, _o = body_poses_k(P.tree, theta)
+    wind = wind_at_k(P.wind_t0, P.wind_dt, P.wind, t)
+    wind_b = wind_in_bodies_k(R, C, wind)
+    rho = P.density if P.density >= 0.0 else isa_density_k(-x[2])
+    phase = act[1] - math.floor(act[1])
+    wr = aero_wrenches_k(P.aero, bv, wind_b, rho, phase, wing[0], wing[1])
+    ext = generalized_force_k(P.tree, theta, wr)
+    a6, tau = prescribed_dynamics_k(P.tree, qn, theta, v, thdd, ext)
+    # kinematics: r_dot = C_nb nu, q_dot = q (x) (0, w) / 2 (on the unnormalised q, with a
+    # restoring term that keeps |q| = 1 without changing the attitude)
+    uu, vv, ww = x[7], x[8], x[9]
+    for i in range(3):
+        xdot[i] = C[i, 0] * uu + C[i, 1] * vv + C[i, 2] * ww
+    wx, wy, wz = x[10], x[11], x[12]
+    xdot[3] = 0.5 * (-q1 * wx - q2 * wy - q3 * wz) * n
+    xdot[4] = 0.5 * (q0 * wx + q2 * wz - q3 * wy) * n
+    xdot[5] = 0.5 * (q0 * wy + q3 * wx - q1 * wz) * n
+    xdot[6] = 0.5 * (q0 * wz + q1 * wy - q2 * wx) * n
+    for i in range(6):
+        xdot[7 + i] = a6[i]
+    for i in range(act_dot.shape[0]):
+        xdot[N_BASE + i] = act_dot[i]
+    for i in range(6):
+        aux[i] = a6[i]
+        aux[6 + i] = ext[i]
+    aux[12] = wing[0]
+    aux[13] = wing[1]
+    aux[14] = rho
+    for k in range(nj):
+        aux[15 + k] = tau[k]
+
+
+@njit(cache=True)
+def flight_rhs_k(t, x, u, P):
+    """State derivative x_dot (n_x,) of the flight model; arguments ``(t, x, u, params)``."""
+    xdot = np.empty(x.shape[0])
+    aux = np.empty(15 + P.tree.mass.shape[0] - 1)
+    _evaluate(t, x, u, P, xdot, aux)
+    return xdot
+
+
+@njit(cache=True)
+def flight_outputs_k(t, x, u, P):
+    """Auxiliary outputs (``AUX_NAMES`` then the joint torques [N m]) at one instant."""
+    xdot = np.empty(x.shape[0])
+    aux = np.empty(15 + P.tree.mass.shape[0] - 1)
+    _evaluate(t, x, u, P, xdot, aux)
+    return aux
+
+
+@njit(cache=True)
+def rk4_k(x0, t0, dt, n_steps, U, P):
+    """Classical fixed-step RK4 of :func:`flight_rhs_k` (compiled loop).
+
+    ``U`` holds the inputs on the half-step grid, shape (2 n_steps + 1, n_u): row 2k at
+    t0 + k dt, row 2k + 1 at the midpoint. The quaternion is renormalised after each step.
+    Returns the states (n_steps + 1, n_x) and a flag that is False if the state became
+    non-finite (the rest of the array is then NaN).
+    """
+    nx = x0.shape[0]
+    X = np.empty((n_steps + 1, nx))
+    X[0] = x0
+    x = x0.copy()
+    xt = np.empty(nx)
+    ok = True
+    for k in range(n_steps):
+        t = t0 + k * dt
+        k1 = flight_rhs_k(t, x, U[2 * k], P)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k1[i]
+        k2 = flight_rhs_k(t + 0.5 * dt, xt, U[2 * k + 1], P)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * dt * k2[i]
+        k3 = flight_rhs_k(t + 0.5 * dt, xt, U[2 * k + 1], P)
+        for i in range(nx):
+            xt[i] = x[i] + dt * k3[i]
+        k4 = flight_rhs_k(t + dt, xt, U[2 * k + 2], P)
+        for i in range(nx):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+        for i in range(3, 7):
+            x[i] /= n
+        finite = True
+        for i in range(nx):
+            if not math.isfinite(x[i]):
+                finite = False
+        if not finite:
+            X[k + 1:] = np.nan
+            ok = False
+            break
+        X[k + 1] = x
+    return X, ok
+
+
+@njit(cache=True)
+def outputs_k(T, X, U, P):
+    """:func:`flight_outputs_k` at every row of ``X`` (inputs ``U`` on the same rows)."""
+    n = X.shape[0]
+    m = 15 + P.tree.mass.shape[0] - 1
+    out = np.empty((n, m))
+    for k in range(n):
+        out[k] = flight_outputs_k(T[k], X[k], U[k], P)
+    return out
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """A vehicle that flies: multibody dynamics, aerodynamics and actuators (SPEC section 4).
+
+    Parameters
+    ----------
+    vehicle : Vehicle, optional
+        The vehicle (default: ``load_vehicle()``, the embedded Slow Hawk II class).
+    surfaces : sequence of str, optional
+        Aerodynamic surfaces to use (default: those marked active in the file, i.e. the
+        strip wings and the flat-plate tail; name the regression surfaces to fly the
+        identified-model structure instead).
+    density : float, optional
+        Air density [kg/m^3]; default: ISA density at the current altitude.
+
+    Attributes
+    ----------
+    system : MultibodySystem
+    aero : AeroModel
+    actuators : ActuatorModel
+    sensors : tuple
+        Sensor specifications (:func:`ornithopter.sensors.validate_sensors`).
+    params : FlightParams
+        The packed parameters handed to the compiled RHS (still air).
+
+    Examples
+    --------
+    >>> import ornithopter as orn
+    >>> model = orn.FlightModel()
+    >>> model.input_names
+    ('throttle', 'elevator', 'rudder')
+    """
+
+    vehicle: Vehicle = field(default_factory=load_vehicle)
+    surfaces: tuple[str, ...] | None = None
+    density: float | None = None
+    system: MultibodySystem = field(init=False, repr=False, compare=False)
+    aero: AeroModel = field(init=False, repr=False, compare=False)
+    actuators: ActuatorModel = field(init=False, repr=False, compare=False)
+    sensors: tuple = field(init=False, repr=False, compare=False)
+    params: FlightParams = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        veh = self.vehicle
+        if not isinstance(veh, Vehicle):
+            raise ModelError(f"vehicle must be a Vehicle, got {type(veh).__name__}")
+        if self.surfaces is not None:
+            object.__setattr__(self, "surfaces", tuple(self.surfaces))
+        if self.density is not None and not (np.isfinite(self.density) and self.density >= 0):
+            raise ModelError(f"density must be a non-negative number, got {self.density!r}")
+        system = MultibodySystem(veh)
+        aero = build_aero(veh, surfaces=self.surfaces)
+        act = validate_actuators(veh)
+        sensors = validate_sensors(veh)
+        wings = []
+        for role in ("wing_right", "wing_left"):
+            try:
+                wings.append(veh.joint_index(role))
+            except KeyError:
+                raise ModelError(f"vehicle {veh.name!r} has no joint with role {role!r}, "
+                                 "which the flapping drive needs") from None
+        params = FlightParams(
+            tree=system.tree,
+            aero=aero.tables,
+            drive=act.drive_params,
+            wave_mean=float(act.mean),
+            wave_a=act.wave_a,
+            wave_b=act.wave_b,
+            servo=act.servo_params,
+            servo_joint=_ro(np.array([s.joint for s in act.servos], dtype=np.int64)),
+            wing_joints=_ro(np.array(wings, dtype=np.int64)),
+            density=-1.0 if self.density is None else float(self.density),
+            wind_t0=0.0,
+            wind_dt=1.0,
+            wind=_ro(np.zeros((1, 3))),
+        )
+        object.__setattr__(self, "system", system)
+        object.__setattr__(self, "aero", aero)
+        object.__setattr__(self, "actuators", act)
+        object.__setattr__(self, "sensors", sensors)
+        object.__setattr__(self, "params", params)
+
+    # ------------------------------------------------------------------ names and sizes
+    @property
+    def n_x(self) -> int:
+        """Number of states."""
+        return N_BASE + self.actuators.n_states
+
+    @property
+    def n_u(self) -> int:
+        """Number of inputs."""
+        return 1 + len(self.actuators.servos)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the states, in order (module docstring)."""
+        return ("x", "y", "z", "q0", "q1", "q2", "q3", "u", "v", "w", "p", "q", "r",
+                *self.actuators.state_names)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """``("throttle", <servo inputs>...)``."""
+        return ("throttle", *(s.input for s in self.actuators.servos))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Name of each joint (its body's name)."""
+        return tuple(b.name for b in self.vehicle.bodies[1:])
+
+    def servo_joint_channel(self, i: int) -> str:
+        """Log channel of servo ``i``'s joint angle (``tail_pitch`` / ``tail_roll`` / role)."""
+        return self.actuators.servos[i].role or self.actuators.servos[i].name
+
+    def params_with_wind(self, wind: WindField | None) -> FlightParams:
+        """The model's parameters with a wind table (None: still air)."""
+        if wind is None:
+            return self.params
+        if not isinstance(wind, WindField):
+            raise ModelError(f"wind must be a WindField, got {type(wind).__name__}")
+        return self.params._replace(wind_t0=float(wind.t0), wind_dt=float(wind.dt),
+                                    wind=_ro(np.asarray(wind.values, dtype=float)))
+
+    # ------------------------------------------------------------------ evaluation
+    def _check_xu(self, x: object, u: object) -> tuple[np.ndarray, np.ndarray]:
+        xa = np.ascontiguousarray(x, dtype=float)
+        ua = np.ascontiguousarray(u, dtype=float)
+        if xa.shape != (self.n_x,) or not np.all(np.isfinite(xa)):
+            raise ModelError(f"x must be finite with shape ({self.n_x},), got {xa.shape}")
+        if ua.shape != (self.n_u,) or not np.all(np.isfinite(ua)):
+            raise ModelError(f"u must be finite with shape ({self.n_u},), got {ua.shape}")
+        if np.linalg.norm(xa[3:7]) < 1e-9:
+            raise ModelError("the attitude quaternion x[3:7] is zero")
+        return xa, ua
+
+    def rhs(self, t: float, x: np.ndarray, u: np.ndarray,
+            params: FlightParams | None = None) -> np.ndarray:
+        """State derivative dx/dt (n_x,) at time t [s], state x, inputs u.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (used for the wind table).
+        x : (n_x,)
+            State (``state_names``).
+        u : (n_u,)
+            Inputs (``input_names``): throttle [0-1], servo commands [rad].
+        params : FlightParams, optional
+            Default: ``self.params`` (still air).
+        """
+        xa, ua = self._check_xu(x, u)
+        return flight_rhs_k(float(t), xa, ua, self.params if params is None else params)
+
+    def outputs(self, t: float, x: np.ndarray, u: np.ndarray,
+                params: FlightParams | None = None) -> dict[str, float]:
+        """Auxiliary outputs at one instant: accelerations, aero loads, joint torques."""
+        xa, ua = self._check_xu(x, u)
+        aux = flight_outputs_k(float(t), xa, ua, self.params if params is None else params)
+        names = (*AUX_NAMES, *(f"tau_{n}" for n in self.joint_names))
+        return dict(zip(names, (float(a) for a in aux), strict=True))
+
+    # ------------------------------------------------------------------ states
+    def throttle_for_frequency(self, frequency: float) -> float:
+        """Throttle [0-1] whose steady flapping frequency is ``frequency`` [Hz]."""
+        d = self.actuators.drive
+        th = (float(frequency) - d.offset) / d.gain
+        if not (0.0 <= th <= 1.0) or not (d.min_frequency <= frequency <= d.max_frequency):
+            raise ModelError(f"flapping frequency {frequency} Hz is outside the drive's range "
+                             f"[{d.min_frequency}, {min(d.max_frequency, d.offset + d.gain)}]")
+        return th
+
+    def initial_state(self, *, airspeed: float = 4.0, pitch: float = 0.0,
+                      alpha: float | None = None, altitude: float = 10.0,
+                      throttle: float | None = None, servo_u: np.ndarray | None = None,
+                      phase: float = 0.0) -> np.ndarray:
+        """A wings-level starting state flying straight north.
+
+        Parameters
+        ----------
+        airspeed : float
+            Airspeed [m/s] of the reference point.
+        pitch : float
+            Pitch angle [rad].
+        alpha : float, optional
+            Angle of attack [rad]; default equal to ``pitch`` (level flight path).
+        altitude : float
+            Height [m] (z = -altitude).
+        throttle : float, optional
+            Sets the starting flapping frequency; default: the vehicle's stroke frequency.
+        servo_u : (n_s,), optional
+            Starting servo positions [rad] (default 0).
+        phase : float
+            Starting crank (stroke) phase [-].
+        """
+        if throttle is None:
+            throttle = self.throttle_for_frequency(self.vehicle.stroke.frequency)
+        a = pitch if alpha is None else float(alpha)
+        x = np.zeros(self.n_x)
+        x[2] = -float(altitude)
+        x[3] = math.cos(pitch / 2.0)
+        x[5] = math.sin(pitch / 2.0)
+        x[7] = airspeed * math.cos(a)
+        x[9] = airspeed * math.sin(a)
+        x[N_BASE:] = self.actuators.steady_state(throttle=throttle, servo_u=servo_u, phase=phase)
+        return x
+
+    def joint_state(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles theta (n_j,) [rad] and rates (n_j,) [rad/s] prescribed by state x."""
+        xa, ua = self._check_xu(x, u)
+        _d, wing, servo = self.actuators.derivatives(xa[N_BASE:], throttle=ua[0],
+                                                     servo_u=ua[1:])
+        nj = self.system.n_j
+        theta = np.zeros(nj)
+        thd = np.zeros(nj)
+        for j in self.params.wing_joints:
+            theta[j], thd[j] = wing[0], wing[1]
+        for i, j in enumerate(self.params.servo_joint):
+            theta[j], thd[j] = servo[i, 0], servo[i, 1]
+        return theta, thd
+
+
+def warm() -> None:
+    """Compile the flight-model kernels."""
+    model = FlightModel()
+    x = model.initial_state()
+    u = np.array([model.throttle_for_frequency(model.vehicle.stroke.frequency), 0.0, 0.0])
+    U = np.tile(u, (3, 1))
+    X, _ = rk4_k(x, 0.0, 1e-3, 1, U, model.params)
+    outputs_k(np.zeros(2), X, U[:2], model.params)
