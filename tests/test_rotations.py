@@ -308,3 +308,16 @@ def test_bad_inputs_raise_model_error(call):
 def test_non_orthonormal_message_has_residual():
     with pytest.raises(ModelError, match=r"max\|C\^T C - I\| = 0\.21"):
         R.dcm_to_quat(np.eye(3) * 1.1)
+
+
+def test_public_api_documented_and_strict():
+    import inspect
+
+    for name in R.__all__:
+        fn = getattr(R, name)
+        doc = inspect.getdoc(fn) or ""
+        assert "Parameters" in doc and "Returns" in doc, name
+        for param in inspect.signature(fn).parameters:
+            assert param in doc, (name, param)
+    with pytest.raises(TypeError):
+        R.quat_to_dcm([1, 0, 0, 0], normalize=False)  # unknown options raise

@@ -97,14 +97,21 @@ def _canonical(q: np.ndarray) -> np.ndarray:
     return np.where(sign[..., None] < 0.0, -q, q)
 
 
+def _det3(C: np.ndarray) -> np.ndarray:
+    return (C[..., 0, 0] * (C[..., 1, 1] * C[..., 2, 2] - C[..., 1, 2] * C[..., 2, 1])
+            - C[..., 0, 1] * (C[..., 1, 0] * C[..., 2, 2] - C[..., 1, 2] * C[..., 2, 0])
+            + C[..., 0, 2] * (C[..., 1, 0] * C[..., 2, 1] - C[..., 1, 1] * C[..., 2, 0]))
+
+
 def _dcm(C: ArrayLike, name: str = "C") -> np.ndarray:
     arr = _array(C, name, (3, 3))
-    err = np.abs(np.swapaxes(arr, -1, -2) @ arr - np.eye(3))
-    worst = float(err.max()) if err.size else 0.0
+    # C^T C = sum_k outer(row_k, row_k), written out (batched matmul of 3x3 is slow)
+    gram = sum(arr[..., k, :, None] * arr[..., k, None, :] for k in range(3))
+    worst = float(np.abs(gram - np.eye(3)).max()) if arr.size else 0.0
     if worst > DCM_TOLERANCE:
         raise ModelError(f"{name} is not orthonormal: max|C^T C - I| = {worst:.3g} "
                          f"> {DCM_TOLERANCE:g}")
-    det = np.linalg.det(arr)
+    det = _det3(arr)
     if np.any(det < 0.0):
         raise ModelError(f"{name} is a reflection (det = {float(det.min()):.3g}), not a rotation")
     return arr
@@ -188,18 +195,16 @@ def quat_to_dcm(q: ArrayLike) -> np.ndarray:
         2016, eq. 1.8-16).
     """
     q = _unit_quat(q)
-    q0, q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    C = np.empty((*q.shape[:-1], 3, 3))
-    C[..., 0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
-    C[..., 0, 1] = 2.0 * (q1 * q2 - q0 * q3)
-    C[..., 0, 2] = 2.0 * (q1 * q3 + q0 * q2)
-    C[..., 1, 0] = 2.0 * (q1 * q2 + q0 * q3)
-    C[..., 1, 1] = 1.0 - 2.0 * (q1 * q1 + q3 * q3)
-    C[..., 1, 2] = 2.0 * (q2 * q3 - q0 * q1)
-    C[..., 2, 0] = 2.0 * (q1 * q3 - q0 * q2)
-    C[..., 2, 1] = 2.0 * (q2 * q3 + q0 * q1)
-    C[..., 2, 2] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
-    return C
+    q0, q1, q2, q3 = np.ascontiguousarray(np.moveaxis(q, -1, 0))
+    q11, q22, q33 = q1 * q1, q2 * q2, q3 * q3
+    q01, q02, q03 = q0 * q1, q0 * q2, q0 * q3
+    q12, q13, q23 = q1 * q2, q1 * q3, q2 * q3
+    C = np.stack([
+        1.0 - 2.0 * (q22 + q33), 2.0 * (q12 - q03), 2.0 * (q13 + q02),
+        2.0 * (q12 + q03), 1.0 - 2.0 * (q11 + q33), 2.0 * (q23 - q01),
+        2.0 * (q13 - q02), 2.0 * (q23 + q01), 1.0 - 2.0 * (q11 + q22),
+    ], axis=-1)
+    return C.reshape((*q.shape[:-1], 3, 3))
 
 
 def dcm_to_quat(C: ArrayLike) -> np.ndarray:
@@ -224,29 +229,27 @@ def dcm_to_quat(C: ArrayLike) -> np.ndarray:
         If a matrix is not a rotation (the residual ``max|C^T C - I|`` is reported).
     """
     C = _dcm(C)
-    tr = C[..., 0, 0] + C[..., 1, 1] + C[..., 2, 2]
+    shape = C.shape[:-2]
+    c = C.reshape(-1, 9)
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = (c[:, i] for i in range(9))
+    tr = c00 + c11 + c22
     # 4 q_i^2 for i = 0..3
-    cand = np.stack(
-        [1.0 + tr,
-         1.0 + 2.0 * C[..., 0, 0] - tr,
-         1.0 + 2.0 * C[..., 1, 1] - tr,
-         1.0 + 2.0 * C[..., 2, 2] - tr], axis=-1)
+    cand = np.stack([1.0 + tr, 1.0 + 2.0 * c00 - tr, 1.0 + 2.0 * c11 - tr,
+                     1.0 + 2.0 * c22 - tr], axis=-1)
     k = np.argmax(cand, axis=-1)
-    d21 = C[..., 2, 1] - C[..., 1, 2]  # 4 q0 q1
-    d02 = C[..., 0, 2] - C[..., 2, 0]  # 4 q0 q2
-    d10 = C[..., 1, 0] - C[..., 0, 1]  # 4 q0 q3
-    s01 = C[..., 0, 1] + C[..., 1, 0]  # 4 q1 q2
-    s02 = C[..., 0, 2] + C[..., 2, 0]  # 4 q1 q3
-    s12 = C[..., 1, 2] + C[..., 2, 1]  # 4 q2 q3
-    # rows: 4 q_k q_i for the chosen k
-    rows = np.stack(
-        [np.stack([cand[..., 0], d21, d02, d10], axis=-1),
-         np.stack([d21, cand[..., 1], s01, s02], axis=-1),
-         np.stack([d02, s01, cand[..., 2], s12], axis=-1),
-         np.stack([d10, s02, s12, cand[..., 3]], axis=-1)], axis=-2)
-    chosen = np.take_along_axis(rows, k[..., None, None], axis=-2)[..., 0, :]
-    big = np.take_along_axis(cand, k[..., None], axis=-1)
-    q = chosen / (2.0 * np.sqrt(big))
+    q = np.empty((c.shape[0], 4))
+    for i in range(4):
+        m = k == i
+        if not np.any(m):
+            continue
+        d21, d02, d10 = c21[m] - c12[m], c02[m] - c20[m], c10[m] - c01[m]  # 4 q0 q1, q2, q3
+        s01, s02, s12 = c01[m] + c10[m], c02[m] + c20[m], c12[m] + c21[m]  # 4 q1q2, q1q3, q2q3
+        big = cand[m, i]
+        # row i of 4 q_i q_j
+        rows = ((big, d21, d02, d10), (d21, big, s01, s02), (d02, s01, big, s12),
+                (d10, s02, s12, big))[i]
+        q[m] = np.stack(rows, axis=-1) / (2.0 * np.sqrt(big))[:, None]
+    q = q.reshape((*shape, 4))
     return quat_normalize(q)
 
 
@@ -268,10 +271,12 @@ def quat_rotate(q: ArrayLike, v: ArrayLike) -> np.ndarray:
     """
     q = _unit_quat(q)
     v = _vec3(v, "v")
-    q0, e = q[..., :1], q[..., 1:]
-    e, v = np.broadcast_arrays(e, v)
-    t = 2.0 * np.cross(e, v)
-    return v + q0 * t + np.cross(e, t)
+    q0, e1, e2, e3 = np.moveaxis(q, -1, 0)
+    v1, v2, v3 = np.moveaxis(v, -1, 0)
+    t1, t2, t3 = 2.0 * (e2 * v3 - e3 * v2), 2.0 * (e3 * v1 - e1 * v3), 2.0 * (e1 * v2 - e2 * v1)
+    return np.stack([v1 + q0 * t1 + (e2 * t3 - e3 * t2),
+                     v2 + q0 * t2 + (e3 * t1 - e1 * t3),
+                     v3 + q0 * t3 + (e1 * t2 - e2 * t1)], axis=-1)
 
 
 # --------------------------------------------------------------------------- Euler 3-2-1
