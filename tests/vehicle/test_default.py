@@ -165,7 +165,8 @@ def test_every_number_has_provenance():
         if line.startswith("["):
             section = line.strip()
             continue
-        if section in ("[[surfaces]]", "[[actuators]]", "[[sensors]]"):
+        if section and section.strip("[]").split(".")[0] in ("surfaces", "actuators",
+                                                             "sensors"):
             continue  # owned by other issues
         m = re.match(r"^\s*([A-Za-z_]+)\s*=\s*([-\[0-9].*)$", line)
         if m and m.group(1) not in ("schema_version", "harmonics"):
