@@ -177,3 +177,25 @@ def test_monte_carlo_coloured_noise_corrected_bounds():
     cover = (np.abs(est - TRUE) <= 1.959964 * sec).mean(axis=0)
     assert np.all((cover >= 0.88) & (cover <= 0.99)), cover
     assert np.all(spread / se.mean(axis=0) > 1.3)  # the white bound is too optimistic
+
+
+def test_coloured_middle_equals_direct_double_sum():
+    from ornithopter.sysid.oem import _coloured_middle_oe
+
+    rng = np.random.default_rng(0)
+    n, ny, nq = 60, 2, 3
+    s = rng.standard_normal((n, ny, nq))
+    v = rng.standard_normal((n, ny))
+    rinv = np.array([[2.0, 0.3], [0.3, 1.0]])
+    g = np.einsum("yz,izq->iyq", rinv, s)
+    for lag in (None, 5):
+        mid = np.zeros((nq, nq))
+        for i in range(n):
+            for j in range(n):
+                k = j - i
+                if lag is not None and abs(k) > lag:
+                    continue
+                c = v[: n - k].T @ v[k:] / n if k >= 0 else (v[: n + k].T @ v[-k:] / n).T
+                mid += g[i].T @ c @ g[j]  # Klein & Morelli eq. 6.51 middle term
+        np.testing.assert_allclose(_coloured_middle_oe(s, v, rinv, lag), 0.5 * (mid + mid.T),
+                                   rtol=1e-10, atol=1e-10)

@@ -20,7 +20,9 @@ def auto_lag(r: np.ndarray) -> np.ndarray:
     """Automatic truncation lag of a residual autocorrelation.
 
     Twice the first lag at which the normalised autocorrelation R(k)/R(0) falls inside
-    the 95 % band of white noise, 2/sqrt(N) (Box & Jenkins' large-lag standard error).
+    the 95 % band of white noise, 2/sqrt(N) (Box & Jenkins' large-lag standard error),
+    at most 4 sqrt(N) (beyond that the record holds too few independent stretches for
+    the correction to mean much, and its cost grows with the lag).
     Summing every lag of a sample autocorrelation (Morelli & Klein 1997) biases the
     corrected bound low when the regressors are slowly varying, because the residuals are
     orthogonal to the regressors; truncating where the correlation has died out removes
@@ -40,7 +42,8 @@ def auto_lag(r: np.ndarray) -> np.ndarray:
         rho = r / r[0]
     inside = rho < 2.0 / np.sqrt(n)
     inside[-1] = True
-    return np.minimum(2 * np.argmax(inside, axis=0), n - 1)
+    cap = max(1, int(4 * np.sqrt(n)))
+    return np.minimum(2 * np.argmax(inside, axis=0), min(cap, n - 1))
 
 
 def autocorrelation(v: np.ndarray, *, max_lag: int | str | None = None) -> np.ndarray:

@@ -492,23 +492,35 @@ def _cost(res, rinv):
 
 
 def _coloured_middle_oe(s, v, rinv, max_lag):
-    """Σ_i Σ_j G_iᵀ C(j−i) G_j with G = R⁻¹S and C(k) = (1/N) Σ ν_i ν_{i+k}ᵀ (lags <= L)."""
-    n, _, nq = s.shape
+    """Σ_i Σ_j G_iᵀ C(j−i) G_j with G = R⁻¹S and C(k) = (1/N) Σ_i ν_i ν_{i+k}ᵀ, |k| <= L.
+
+    Evaluated with FFT cross-correlations and convolutions, O(n_y² n_q N log N).
+    """
+    n, ny, nq = s.shape
     g = np.einsum("yz,izq->iyq", rinv, s)
+    nfft = 1 << (3 * n - 2).bit_length()
+    fv = np.fft.rfft(v, n=nfft, axis=0)
     if max_lag is None:
         lag = n - 1
     elif isinstance(max_lag, str):
-        f = np.fft.rfft(v, n=1 << (2 * n - 1).bit_length(), axis=0)
-        r = np.fft.irfft(f * np.conj(f), axis=0)[:n] / n
+        r = np.fft.irfft(fv * np.conj(fv), n=nfft, axis=0)[:n] / n
         lag = int(np.max(auto_lag(r)))
     else:
         lag = min(int(max_lag), n - 1)
+    m = np.arange(-(n - 1), n)
+    keep = np.abs(m) <= lag
+    fg = np.fft.rfft(g, n=nfft, axis=0)  # (F, ny, nq)
     mid = np.zeros((nq, nq))
-    for k in range(lag + 1):
-        c = v[: n - k].T @ v[k:] / n
-        a = np.einsum("iyq,yz->izq", g[: n - k], c)
-        d = a.reshape(-1, nq).T @ g[k:].reshape(-1, nq)
-        mid += d if k == 0 else d + d.T
+    for a in range(ny):
+        for b in range(ny):
+            # c_ab(m) = (1/N) Σ_i v_a[i] v_b[i+m], m = -(N-1)..N-1
+            cc = np.fft.irfft(np.conj(fv[:, a]) * fv[:, b], n=nfft)
+            c = np.concatenate([cc[nfft - (n - 1) :], cc[:n]]) / n
+            c = np.where(keep, c, 0.0)
+            # H[i] = Σ_j c(j − i) G_b[j] = (r * G_b)[i] with r(l) = c(−l)
+            fr = np.fft.rfft(c[::-1], n=nfft)
+            h = np.fft.irfft(fr[:, None] * fg[:, b, :], n=nfft, axis=0)[n - 1 : 2 * n - 1]
+            mid += g[:, a, :].T @ h
     return 0.5 * (mid + mid.T)
 
 
