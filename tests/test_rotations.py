@@ -12,8 +12,8 @@ from scipy.spatial.transform import Rotation
 from ornithopter import rotations as R
 from ornithopter.errors import ModelError
 
-settings.register_profile("orn", max_examples=60, deadline=None, derandomize=True)
-settings.load_profile("orn")
+# per-test settings (a profile would leak into other modules' hypothesis tests)
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)
 
 finite = st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False)
 quats = arrays(float, (4,), elements=finite).filter(lambda q: np.linalg.norm(q) > 1e-3)
@@ -51,17 +51,20 @@ def test_design_example_nose_up_30deg():
     np.testing.assert_allclose(R.quat_to_euler(q), [0.0, th, 0.0], atol=1e-15)
 
 
+@SETTINGS
 @given(quats)
 def test_dcm_is_design_formula(q):
     np.testing.assert_allclose(R.quat_to_dcm(q), design_formula(q), atol=1e-14)
 
 
+@SETTINGS
 @given(quats)
 def test_dcm_matches_scipy_peer(q):
     qs = np.array([q[1], q[2], q[3], q[0]])
     np.testing.assert_allclose(R.quat_to_dcm(q), Rotation.from_quat(qs).as_matrix(), atol=1e-13)
 
 
+@SETTINGS
 @given(eulers)
 def test_euler_matches_scipy_peer(e):
     phi, th, psi = e
@@ -70,6 +73,7 @@ def test_euler_matches_scipy_peer(e):
     np.testing.assert_allclose(R.quat_to_dcm(R.euler_to_quat(e)), ref, atol=1e-13)
 
 
+@SETTINGS
 @given(quats, vecs)
 def test_rotate_is_sandwich_product_and_dcm(q, v):
     qn = q / np.linalg.norm(q)
@@ -96,6 +100,7 @@ def test_elementary_rotations():
 
 
 # ------------------------------------------------------------------ round trips
+@SETTINGS
 @given(quats)
 def test_quat_dcm_quat_round_trip(q):
     q2 = R.dcm_to_quat(R.quat_to_dcm(q))
@@ -114,12 +119,14 @@ def test_dcm_to_quat_half_turns():
         assert same_attitude(q, np.r_[0.0, n])
 
 
+@SETTINGS
 @given(eulers)
 def test_euler_quat_euler_round_trip(e):
     np.testing.assert_allclose(R.quat_to_euler(R.euler_to_quat(e)), e, atol=1e-10)
     np.testing.assert_allclose(R.dcm_to_euler(R.euler_to_dcm(e)), e, atol=1e-10)
 
 
+@SETTINGS
 @given(st.floats(-3.1, 3.1), st.sampled_from([1.0, -1.0]),
        st.floats(0.0, 1e-3) | st.sampled_from([0.0, 1e-12, 1e-9, 1e-8, 1e-6]),
        st.floats(-3.1, 3.1))
@@ -142,6 +149,7 @@ def test_exact_gimbal_lock_convention():
     np.testing.assert_allclose(out, [0.0, -np.pi / 2, 0.1 + 0.4], atol=1e-7)
 
 
+@SETTINGS
 @given(vecs)
 def test_rotvec_round_trip_and_axis_angle(rv):
     a = np.linalg.norm(rv)
@@ -173,6 +181,7 @@ def test_rotvec_small_angles_series():
 
 
 # ------------------------------------------------------------------ algebraic properties
+@SETTINGS
 @given(quats)
 def test_q_equals_minus_q(q):
     np.testing.assert_allclose(R.quat_to_dcm(q), R.quat_to_dcm(-q), atol=1e-15)
@@ -182,6 +191,7 @@ def test_q_equals_minus_q(q):
     np.testing.assert_allclose(R.quat_to_rotvec(q), R.quat_to_rotvec(-q), atol=1e-12)
 
 
+@SETTINGS
 @given(quats)
 def test_orthonormal_proper(q):
     C = R.quat_to_dcm(q)
@@ -189,6 +199,7 @@ def test_orthonormal_proper(q):
     np.testing.assert_allclose(np.linalg.det(C), 1.0, atol=1e-14)
 
 
+@SETTINGS
 @given(quats, quats)
 def test_composition_is_dcm_product(p, q):
     pq = R.quat_multiply(p / np.linalg.norm(p), q / np.linalg.norm(q))
@@ -196,6 +207,7 @@ def test_composition_is_dcm_product(p, q):
                                atol=1e-13)
 
 
+@SETTINGS
 @given(quats, quats)
 def test_quat_angle_matches_dcm_angle(p, q):
     Cp, Cq = R.quat_to_dcm(p), R.quat_to_dcm(q)
@@ -208,12 +220,14 @@ def test_quat_angle_small():
     np.testing.assert_allclose(R.quat_angle([1, 0, 0, 0], q), 1e-10, rtol=1e-6)
 
 
+@SETTINGS
 @given(vecs, vecs)
 def test_skew_is_cross(v, w):
     np.testing.assert_allclose(R.skew(v) @ w, np.cross(v, w), atol=1e-12)
     np.testing.assert_allclose(R.skew(v), -R.skew(v).T)
 
 
+@SETTINGS
 @given(quats, vecs)
 def test_quat_derivative_gives_dcm_rate(q, w):
     """d/dt R(q) = R(q) skew(omega_b) (Poisson), checked by central differences."""
