@@ -833,6 +833,56 @@ class FlightLog:
         merged_meta = {**_thaw_json(self._meta), **dict(meta or {})}
         return FlightLog(self._t, all_ch, units=all_units, frames=all_frames, meta=merged_meta)
 
+    def merge(self, *others: FlightLog) -> FlightLog:
+        """Combine logs recorded on their own time bases into one multi-rate log.
+
+        The result's time is the union of all the logs' time stamps; each channel keeps
+        its own samples and is NaN ("not sampled") at the other instants. Use
+        :meth:`resample` afterwards to bring every channel onto one time base.
+
+        Parameters
+        ----------
+        *others : FlightLog
+            Logs whose channel names differ from this log's and from each other's.
+
+        Returns
+        -------
+        FlightLog
+            Meta is this log's, updated by the others' in order.
+
+        Raises
+        ------
+        LogError
+            If a channel appears in more than one log.
+        """
+        logs = (self, *others)
+        for other in others:
+            if not isinstance(other, FlightLog):
+                raise LogError(f"merge expects FlightLogs, got {type(other).__name__}")
+        seen: dict[str, int] = {}
+        for k, lg in enumerate(logs):
+            for name in lg.channels:
+                if name in seen:
+                    raise LogError(f"merge: channel {name!r} is in logs {seen[name]} and {k}")
+                seen[name] = k
+        t = self._t
+        for lg in others:
+            t = np.union1d(t, lg._t)
+        channels: dict[str, np.ndarray] = {}
+        units: dict[str, str] = {}
+        frames: dict[str, str] = {}
+        meta: dict[str, Any] = {}
+        for lg in logs:
+            idx = np.searchsorted(t, lg._t)
+            for name, values in lg._channels.items():
+                col = np.full(t.shape, np.nan)
+                col[idx] = values
+                channels[name] = col
+                units[name] = lg._units[name]
+                frames[name] = lg._frames[name]
+            meta.update(_thaw_json(lg._meta))
+        return FlightLog(t, channels, units=units, frames=frames, meta=meta)
+
     def with_meta(self, **entries: Any) -> FlightLog:
         """A new log (sharing no arrays) whose meta is updated with ``entries``."""
         return self.with_channels(meta=entries)

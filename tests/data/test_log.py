@@ -213,6 +213,22 @@ def test_resample_previous_and_nearest_by_hand():
         log.resample(tn, rate=10.0)
 
 
+def test_merge_logs_on_their_own_clocks_then_resample():
+    # an IMU at 100 Hz and a magnetometer at 30 Hz, both sampling linear signals
+    t_imu, t_mag = np.arange(101) / 100.0, np.arange(31) / 30.0 + 0.002
+    imu = FlightLog.from_arrays(t_imu, {"gyro_x": 0.5 * t_imu}, meta={"imu": 1})
+    mag = FlightLog.from_arrays(t_mag, {"mag_x": 1e-5 * (1 + t_mag)}, meta={"mag": 2})
+    both = imu.merge(mag)
+    assert len(both) == 101 + 31 and dict(both.meta) == {"imu": 1, "mag": 2}
+    assert np.isfinite(both["gyro_x"]).sum() == 101 and np.isfinite(both["mag_x"]).sum() == 31
+    r = both.resample(rate=50.0)
+    ok = np.isfinite(r["mag_x"])
+    assert np.allclose(r["gyro_x"], 0.5 * r.t) and ok.sum() == 50
+    assert np.allclose(r["mag_x"][ok], 1e-5 * (1 + r.t[ok]), rtol=1e-13)
+    with pytest.raises(LogError, match="'gyro_x' is in logs 0 and 1"):
+        imu.merge(imu)
+
+
 def test_resample_unwraps_heading():
     log = FlightLog.from_arrays([0.0, 1.0], {"psi": [3.1, -3.1]})
     mid = log.resample([0.5])["psi"][0]

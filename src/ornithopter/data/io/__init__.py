@@ -63,7 +63,9 @@ def _format_of(path: Path, fmt: str | None) -> str:
     return FORMATS[ext]
 
 
-def read_table(path: str | os.PathLike[str], *, format: str | None = None) -> RawTable:
+def read_table(
+    path: str | os.PathLike[str], *, format: str | None = None, time: str | None = None
+) -> RawTable:
     """Read a file's columns without mapping them to channels.
 
     Parameters
@@ -73,6 +75,8 @@ def read_table(path: str | os.PathLike[str], *, format: str | None = None) -> Ra
     format : str, optional
         Override the format chosen from the extension ("csv", "parquet", "hdf5", "mat",
         "ulog").
+    time : str, optional
+        Name of the time column; HDF5 and .mat files keep the datasets of its length.
 
     Returns
     -------
@@ -101,11 +105,11 @@ def read_table(path: str | os.PathLike[str], *, format: str | None = None) -> Ra
     if fmt == "hdf5":
         from ornithopter.data.io.hdf5 import read_hdf5
 
-        return read_hdf5(p)
+        return read_hdf5(p, time=time)
     if fmt == "mat":
         from ornithopter.data.io.mat import read_mat
 
-        return read_mat(p)
+        return read_mat(p, time=time)
     from ornithopter.data.io.ulog import read_ulog
 
     return read_ulog(p)
@@ -197,13 +201,13 @@ def read_log(
 
         log = read_ulog_log(p)
     else:
-        raw = read_table(p, format=fmt)
         if columns is not None:
             from ornithopter.data.io.columns import load_column_map
 
-            log = load_column_map(columns).apply(raw)
+            cmap = load_column_map(columns)
+            log = cmap.apply(read_table(p, format=fmt, time=cmap.time.column))
         else:
-            log = _identity(raw)
+            log = _identity(read_table(p, format=fmt))
     if validate:
         validate_log(log, source=str(p), required=required, check_degrees=check_degrees,
                      max_rate=max_rate, max_jitter=max_jitter)

@@ -58,8 +58,15 @@ def _flatten(prefix: str, value: Any, out: list[tuple[str, np.ndarray]]) -> None
                 out.append((f"{prefix}[{j}]", arr[:, j]))
 
 
-def read_mat(path: str | Path) -> RawTable:
+def read_mat(path: str | Path, *, time: str | None = None) -> RawTable:
     """Read a MATLAB .mat file into a :class:`RawTable`.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    time : str, optional
+        Name of the time column, used to choose the row count (default ``t``).
 
     Raises
     ------
@@ -77,7 +84,7 @@ def read_mat(path: str | Path) -> RawTable:
     if _HDF5_SIGNATURE in head[:1024]:
         from ornithopter.data.io.hdf5 import read_hdf5
 
-        return read_hdf5(p)
+        return read_hdf5(p, time=time)
     try:
         data = scipy.io.loadmat(p, simplify_cells=True, mat_dtype=False)
     except Exception as exc:  # scipy raises ValueError, TypeError, OSError... on corruption
@@ -92,7 +99,9 @@ def read_mat(path: str | Path) -> RawTable:
     if not found:
         raise LogError(f"{src}: no numeric vectors in the .mat file")
     lengths = Counter(a.shape[0] for _, a in found)
-    n = dict(found)["t"].shape[0] if "t" in dict(found) else lengths.most_common(1)[0][0]
+    by_name = dict(found)
+    tname = time or "t"
+    n = by_name[tname].shape[0] if tname in by_name else lengths.most_common(1)[0][0]
     skipped = [name for name, a in found if a.shape[0] != n]
     if skipped:
         warnings.warn(
