@@ -481,6 +481,7 @@ class FlightLog:
         self,
         t: Any,
         channels: Mapping[str, Any] | None = None,
+        *,
         units: Mapping[str, str] | None = None,
         frames: Mapping[str, str] | None = None,
         meta: Mapping[str, Any] | None = None,
@@ -553,7 +554,7 @@ class FlightLog:
     def __reduce__(self) -> tuple[Any, ...]:
         # pickling (e.g. Dask workers) rebuilds the log through the validating constructor
         return (
-            FlightLog,
+            _rebuild,
             (
                 np.array(self._t),
                 {k: np.array(v) for k, v in self._channels.items()},
@@ -974,6 +975,17 @@ class FlightLog:
     def to_dict(self) -> dict[str, np.ndarray]:
         """Copies of ``t`` and every channel as a plain dict of writable arrays."""
         return {"t": np.array(self._t), **{k: np.array(v) for k, v in self._channels.items()}}
+
+
+def _rebuild(
+    t: np.ndarray,
+    channels: dict[str, np.ndarray],
+    units: dict[str, str],
+    frames: dict[str, str],
+    meta: dict[str, Any],
+) -> FlightLog:
+    """Unpickling helper: rebuild a log through the validating constructor."""
+    return FlightLog(t, channels, units=units, frames=frames, meta=meta)
 
 
 def _interp_channel(
