@@ -15,7 +15,8 @@ tagged ``[cal]`` in the file). It
    diagonal inertia change hit the book's figures (SPEC.md section 2: 0.03 m and 53.6 %),
    with the mass properties computed by ``MultibodySystem(veh).mass_properties(p)``;
 3. places the fuselage origin (the reference point) at the composite CoM with the wings
-   at the mean stroke angle and the tail neutral (DESIGN.md);
+   at the mean stroke angle and the tail neutral (DESIGN.md), with the avionics package
+   centred on the IMU location of the file's sensors section (given from that point);
 4. rewrites the ``[cal]`` values of the TOML file in place (comments and every section
    it does not own are kept byte for byte; atomic write).
 
@@ -226,9 +227,17 @@ def tail_plate() -> MassElement:
     ])
 
 
-def fuselage(fuselage_mass: float) -> MassElement:
-    """The fuselage in the build frame; the keel takes the mass not itemised."""
-    parts = [box(m, c, s) for m, c, s in FUSELAGE_PARTS.values()]
+def fuselage(fuselage_mass: float, *, avionics_centre=None) -> MassElement:
+    """The fuselage in the build frame; the keel takes the mass not itemised.
+
+    ``avionics_centre`` [m] (build frame) moves the avionics package, which carries the
+    IMU, to the IMU location of the file's sensors section.
+    """
+    parts = []
+    for name, (m, c, size) in FUSELAGE_PARTS.items():
+        if name == "avionics_imu_logger_radio" and avionics_centre is not None:
+            c = tuple(avionics_centre)
+        parts.append(box(m, c, size))
     m, a, b, r = TAIL_BOOM
     parts.append(rod(m, a, b, r))
     rest = fuselage_mass - sum(p.mass for p in parts)
@@ -255,7 +264,8 @@ def _rv(v, *, decimals: int | None = None) -> list:
 
 
 def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
-                  planform: Planform = DEFAULT_PLANFORM) -> dict[str, object]:
+                  planform: Planform = DEFAULT_PLANFORM,
+                  imu_location=None) -> dict[str, object]:
     """The ``[cal]`` values of the TOML for design variables ``x``, frame shifted by com_shift.
 
     Masses and inertias are rounded to 7 significant digits, positions to 1e-7 m; the
@@ -267,8 +277,9 @@ def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
     right = wing_right(wm, planform)
     left = mirror_y(right)
     tail = tail_plate()
-    fus = fuselage(fus_m)
     shift = np.asarray(com_shift, float)
+    avionics = None if imu_location is None else np.asarray(imu_location, float) + shift
+    fus = fuselage(fus_m, avionics_centre=avionics)
     hinge = np.array([0.0, HINGE_Y, 0.0])
     pos = 7
     return {
@@ -412,14 +423,37 @@ class CalibrationResult:
     com_at_mean_stroke: np.ndarray
 
 
+def imu_location_from_text(text: str) -> np.ndarray | None:
+    """The IMU ``location`` [m] (fuselage axes, from the reference point) in ``text``."""
+    import tomllib
+
+    for sensor in tomllib.loads(text).get("sensors", []):
+        if sensor.get("kind") == "imu" and "location" in sensor:
+            return np.asarray(sensor["location"], float)
+    return None
+
+
 def build(text: str, x: Mapping[str, float]) -> tuple[str, Vehicle, dict[str, object]]:
-    """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM."""
+    """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM.
+
+    The reference shift c and the avionics position (at the IMU, whose location the file
+    gives relative to the reference) depend on each other; the fixed point is found by
+    iteration (contraction factor = avionics mass / total mass, about 0.1).
+    """
     planform = planform_from_text(text)
-    veh = vehicle_from_text(rewrite_toml(text, design_values(x, planform=planform)))
-    c = com_at_mean_stroke(veh)
-    values = design_values(x, com_shift=c, planform=planform)
+    imu = imu_location_from_text(text)
+    c = np.zeros(3)
+    for _ in range(50):
+        values = design_values(x, com_shift=c, planform=planform, imu_location=imu)
+        veh = vehicle_from_text(rewrite_toml(text, values))
+        residual = com_at_mean_stroke(veh)
+        if np.abs(residual).max() < 2e-7:  # the file rounds positions to 1e-7 m
+            break
+        c = c + residual
+    else:
+        raise RuntimeError(f"reference-point iteration did not converge ({residual} m)")
     out = rewrite_toml(text, values)
-    return out, vehicle_from_text(out), values
+    return out, veh, values
 
 
 def residuals(variation: StrokeMassVariation) -> np.ndarray:
