@@ -234,3 +234,18 @@ def test_library_analysis_matches_this_test(veh, stroke):
     var = stroke_mass_variation(veh, orn.MultibodySystem(veh).mass_properties, n_phase=N)
     np.testing.assert_allclose(var.com, com, atol=1e-14)
     np.testing.assert_allclose(var.inertia_diagonal, diag, atol=1e-15)
+
+
+def test_calibration_script_meets_targets_from_the_file():
+    """The script run on the file meets the targets and agrees with the file to rounding."""
+    cal = _load_script()
+    text = TOML.read_text(encoding="utf-8")
+    result = cal.calibrate(text)
+    assert np.abs(cal.residuals(result.variation)).max() < 1e-3
+    assert result.vehicle.total_mass == pytest.approx(0.45, rel=1e-9)
+    np.testing.assert_allclose(result.com_at_mean_stroke, 0.0, atol=1e-6)
+    committed = orn.load_vehicle()
+    for a, b in zip(result.vehicle.bodies, committed.bodies):
+        np.testing.assert_allclose(a.mass, b.mass, rtol=1e-5)
+        np.testing.assert_allclose(a.inertia, b.inertia, rtol=1e-4, atol=1e-10)
+    assert result.vehicle.stroke.amplitude == pytest.approx(committed.stroke.amplitude, rel=1e-4)
