@@ -35,6 +35,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+# The hot kernels: no Python division checks, FMA contraction allowed, NaN/inf semantics kept.
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
 __all__ = [
     "Tree",
     "bias_k",
@@ -110,8 +113,7 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, error_model="numpy")
-def _joint_rotations(tree, pos, off, E):
+def _joint_rotations_py(tree, pos, off, E):
     """Fill E[i] = parent-to-child rotation of every body (E[0] = identity); the joint
     angles are ``pos[off:off + n_j]``."""
     nb = tree.mass.shape[0]
@@ -125,6 +127,10 @@ def _joint_rotations(tree, pos, off, E):
         for x in range(3):
             for y in range(3):
                 E[i, x, y] = tree.E0[i, x, y] - sn * tree.E1[i, x, y] + c1 * tree.E2[i, x, y]
+
+
+_joint_rotations = njit(**_OPTS)(_joint_rotations_py)
+_joint_rotations_i = njit(inline="always", **_OPTS)(_joint_rotations_py)
 
 
 @njit(cache=True, inline="always")
@@ -315,8 +321,7 @@ def jacobian_derivatives_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _crba(tree, E, M, cm, ch, cI):
+def _crba_py(tree, E, M, cm, ch, cI):
     """Mass matrix by the composite-rigid-body algorithm (Featherstone sec. 6.2, 9.2).
 
     Composite inertias are carried as (mass, first moment h, inertia about the frame
@@ -415,6 +420,10 @@ def _crba(tree, E, M, cm, ch, cI):
         M[k, 5] = n2
 
 
+_crba = njit(**_OPTS)(_crba_py)
+_crba_i = njit(inline="always", **_OPTS)(_crba_py)
+
+
 @njit(cache=True)
 def mass_matrix_k(tree, theta):
     """Mass matrix M(theta) (n_v, n_v) [kg, kg m, kg m^2] by the CRBA."""
@@ -432,8 +441,7 @@ def mass_matrix_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _rnea(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
+def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
     """Inverse dynamics: out = M vd + C(v) v + grav * g (Featherstone sec. 5.3, 9.2).
 
     ``vd`` holds the quasi-acceleration (fuselage spatial acceleration in body coordinates
@@ -511,6 +519,10 @@ def _rnea(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
         out[x] = F[0, x]
 
 
+_rnea = njit(**_OPTS)(_rnea_py)
+_rnea_i = njit(inline="always", **_OPTS)(_rnea_py)
+
+
 @njit(cache=True)
 def bias_k(tree, q_nb, theta, v):
     """Bias forces C(p, v) v + g(p) (n_v,) [N, N m] by the RNEA (springs not included)."""
@@ -581,8 +593,7 @@ def generalized_force_k(tree, theta, wrenches):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _cholesky_solve(M, b, n, x, invd):
+def _cholesky_solve_py(M, b, n, x, invd):
     """Solve M x = b for symmetric positive definite M (leading n x n block) in place.
 
     M's lower triangle is overwritten by its Cholesky factor (Golub & Van Loan, "Matrix
@@ -617,7 +628,11 @@ def _cholesky_solve(M, b, n, x, invd):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+_cholesky_solve = njit(**_OPTS)(_cholesky_solve_py)
+_cholesky_solve_i = njit(inline="always", **_OPTS)(_cholesky_solve_py)
+
+
+@njit(**_OPTS)
 def _forward(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rhs, invd,
              out):
     """Free-joint forward dynamics into ``out`` (workspace arrays supplied by the caller).
@@ -635,6 +650,26 @@ def _forward(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rh
         rhs[6 + k] = (tau[k] + external[6 + k] - b[6 + k] - tree.stiffness[k] * pos[7 + k]
                       - tree.damping[k] * v[6 + k])
     return _cholesky_solve(M, rhs, nv, out, invd)
+
+
+@njit(inline="always", **_OPTS)
+def _forward_i(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rhs, invd,
+             out):
+    """``_forward`` with every step inlined (for the RK4 loop, where call overhead matters).
+
+    ``pos`` is the full generalized position (q_nb at 3:7, theta from 7).
+    """
+    nb = tree.mass.shape[0]
+    nv = nb + 5
+    _joint_rotations_i(tree, pos, 7, E)
+    _crba_i(tree, E, M, cm, ch, cI)
+    _rnea_i(tree, E, pos[3], pos[4], pos[5], pos[6], v, zero, 1.0, V, A, F, b)
+    for x in range(6):
+        rhs[x] = external[x] - b[x]
+    for k in range(nb - 1):
+        rhs[6 + k] = (tau[k] + external[6 + k] - b[6 + k] - tree.stiffness[k] * pos[7 + k]
+                      - tree.damping[k] * v[6 + k])
+    return _cholesky_solve_i(M, rhs, nv, out, invd)
 
 
 @njit(cache=True)
@@ -709,8 +744,7 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
 # ----------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def _pdot(p, v, nj, out):
+def _pdot_py(p, v, nj, out):
     """Kinematics p_dot = Phi(p) v: r_dot = C_nb nu, q_dot = q (x) (0, w) / 2, theta_dot."""
     q0, q1, q2, q3 = p[3], p[4], p[5], p[6]
     inv = 1.0 / (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
@@ -730,7 +764,11 @@ def _pdot(p, v, nj, out):
         out[7 + k] = v[6 + k]
 
 
-@njit(cache=True, error_model="numpy")
+_pdot = njit(**_OPTS)(_pdot_py)
+_pdot_i = njit(inline="always", **_OPTS)(_pdot_py)
+
+
+@njit(**_OPTS)
 def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
     """Fixed-step classical RK4 of the free-joint dynamics; returns (P, Vel, ok).
 
@@ -762,19 +800,15 @@ def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
     b = np.empty(nv)
     rhs = np.empty(nv)
     invd = np.empty(nv)
-    kp1 = np.empty(npos)
-    kp2 = np.empty(npos)
-    kp3 = np.empty(npos)
-    kp4 = np.empty(npos)
-    kv1 = np.empty(nv)
-    kv2 = np.empty(nv)
-    kv3 = np.empty(nv)
-    kv4 = np.empty(nv)
+    kp = np.empty((4, npos))
+    kv = np.empty((4, nv))
+    kpt = np.empty(npos)
+    kvt = np.empty(nv)
     ps = np.empty(npos)
     vs = np.empty(nv)
     tn = np.empty(nj)
     en = np.empty(nv)
-    h2 = 0.5 * dt
+    cs = np.array([0.0, 0.5 * dt, 0.5 * dt, dt])
     c6 = dt / 6.0
     for n in range(n_steps):
         for x in range(nj):
@@ -782,38 +816,25 @@ def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
         for x in range(nv):
             en[x] = external[n, x]
         ok = True
-        # stage 1
-        for x in range(npos):
-            ps[x] = P[n, x]
-        for x in range(nv):
-            vs[x] = Vel[n, x]
-        _pdot(ps, vs, nj, kp1)
-        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
-                       invd, kv1)
-        # stage 2
-        for x in range(npos):
-            ps[x] = P[n, x] + h2 * kp1[x]
-        for x in range(nv):
-            vs[x] = Vel[n, x] + h2 * kv1[x]
-        _pdot(ps, vs, nj, kp2)
-        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
-                       invd, kv2)
-        # stage 3
-        for x in range(npos):
-            ps[x] = P[n, x] + h2 * kp2[x]
-        for x in range(nv):
-            vs[x] = Vel[n, x] + h2 * kv2[x]
-        _pdot(ps, vs, nj, kp3)
-        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
-                       invd, kv3)
-        # stage 4
-        for x in range(npos):
-            ps[x] = P[n, x] + dt * kp3[x]
-        for x in range(nv):
-            vs[x] = Vel[n, x] + dt * kv3[x]
-        _pdot(ps, vs, nj, kp4)
-        ok &= _forward(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
-                       invd, kv4)
+        for st in range(4):
+            c = cs[st]
+            if st == 0:
+                for x in range(npos):
+                    ps[x] = P[n, x]
+                for x in range(nv):
+                    vs[x] = Vel[n, x]
+            else:
+                for x in range(npos):
+                    ps[x] = P[n, x] + c * kp[st - 1, x]
+                for x in range(nv):
+                    vs[x] = Vel[n, x] + c * kv[st - 1, x]
+            _pdot_i(ps, vs, nj, kpt)
+            ok &= _forward_i(tree, ps, vs, tn, en, E, M, cm, ch, cI, Vb, Ab, Fb, zero, b, rhs,
+                             invd, kvt)
+            for x in range(npos):
+                kp[st, x] = kpt[x]
+            for x in range(nv):
+                kv[st, x] = kvt[x]
         if not ok:
             for m in range(n + 1, n_steps + 1):
                 for x in range(npos):
@@ -822,9 +843,10 @@ def rollout_k(tree, p0, v0, dt, n_steps, tau, external):
                     Vel[m, x] = np.nan
             return P, Vel, False
         for x in range(npos):
-            P[n + 1, x] = P[n, x] + c6 * (kp1[x] + 2.0 * kp2[x] + 2.0 * kp3[x] + kp4[x])
+            P[n + 1, x] = P[n, x] + c6 * (kp[0, x] + 2.0 * kp[1, x] + 2.0 * kp[2, x] + kp[3, x])
         for x in range(nv):
-            Vel[n + 1, x] = Vel[n, x] + c6 * (kv1[x] + 2.0 * kv2[x] + 2.0 * kv3[x] + kv4[x])
+            Vel[n + 1, x] = Vel[n, x] + c6 * (kv[0, x] + 2.0 * kv[1, x] + 2.0 * kv[2, x]
+                                              + kv[3, x])
         qn = 1.0 / sqrt(P[n + 1, 3] ** 2 + P[n + 1, 4] ** 2 + P[n + 1, 5] ** 2
                         + P[n + 1, 6] ** 2)
         for x in range(3, 7):
