@@ -16,6 +16,7 @@ _WARMERS: tuple[str, ...] = (
     "ornithopter.aero",
     "ornithopter.actuators",
     "ornithopter.sysid.oem",
+    "ornithopter.estimation",
 )
 
 

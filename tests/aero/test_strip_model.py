@@ -271,3 +271,47 @@ def test_default_vehicle_surfaces_validate(veh):
     assert m.tables.s_tab.shape[0] == 16
     total = m.tables.s_tab[:, 18] @ m.tables.s_tab[:, 19]
     assert total == pytest.approx(0.30, rel=0.03)  # wing area [trans]
+
+
+def test_added_mass_generalized_terms_against_finite_differences():
+    import dataclasses
+
+    from ornithopter.aero.strip import added_mass_terms_k
+    veh0 = orn.load_vehicle()
+    surfs = tuple(dataclasses.replace(s, params={**s.params, "added_mass": True})
+                  if s.kind == "strip_wing" else s for s in veh0.surfaces)
+    veh = dataclasses.replace(veh0, surfaces=surfs)
+    ma = build_aero(veh).added_mass(rho=RHO)
+    rng = np.random.default_rng(4)
+    th = rng.uniform(-0.4, 0.4, veh.n_joints)
+    v = rng.normal(0, 2, 6 + veh.n_joints)
+    J = jacobians(veh, th)
+    h = 1e-6
+    dJ = np.stack([(jacobians(veh, th + h * e) - jacobians(veh, th - h * e)) / (2 * h)
+                   for e in np.eye(veh.n_joints)], axis=1)
+    m_add, b_add = added_mass_terms_k(ma, J, dJ, v)
+    assert m_add == pytest.approx(m_add.T, abs=1e-15)
+    assert np.linalg.eigvalsh(m_add).min() > -1e-12
+    # b_add = sum_b J_b^T M_a,b (d/dt J_b) v, d/dt J_b along theta_dot by central differences
+    Jdot = (jacobians(veh, th + h * v[6:]) - jacobians(veh, th - h * v[6:])) / (2 * h)
+    expect = np.einsum("bki,bkl,blj,j->i", J, ma, Jdot, v)
+    assert b_add == pytest.approx(expect, rel=1e-6, abs=1e-9)
+    # kinetic energy of the entrained fluid: 1/2 v^T M_add v = 1/2 sum_b y_b^T M_a,b y_b
+    y = np.einsum("bij,j->bi", J, v)
+    assert v @ m_add @ v == pytest.approx(np.einsum("bi,bij,bj->", y, ma, y), rel=1e-12)
+
+
+def test_galilean_invariance_of_wind(veh):
+    # a vehicle moving through still air feels what a vehicle held in the opposite wind does
+    m = build_aero(veh)
+    th = np.array([0.3, 0.3, 0.05, -0.1])[: veh.n_joints]
+    thd = np.array([-9.0, -9.0, 0.0, 0.0])[: veh.n_joints]
+    v6 = np.array([4.0, 0.3, 0.5, 0.0, 0.0, 0.0])
+    moving = m.wrenches(body_velocities(veh, th, thd, v6), rho=RHO, phase=0.2)
+    R, _ = poses(veh, th)
+    from kin import rot
+    c_nb = rot([0.2, 1.0, -0.3], 0.7)  # any attitude: the wind is given in NED
+    wind_b = wind_in_bodies_k(R, c_nb, -c_nb @ v6[:3])
+    held = m.wrenches(body_velocities(veh, th, thd, np.zeros(6)), rho=RHO, phase=0.2,
+                      wind_b=wind_b)
+    assert held == pytest.approx(moving, rel=1e-12, abs=1e-12)

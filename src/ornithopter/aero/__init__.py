@@ -22,6 +22,7 @@ from ornithopter.aero.model import (
     wind_in_bodies_k,
 )
 from ornithopter.aero.sections import SectionCoefficients, helmbold_slope, section_coefficients
+from ornithopter.aero.strip import added_mass_terms_k
 from ornithopter.aero.wind import (
     DrydenParameters,
     WindField,
@@ -42,6 +43,7 @@ __all__ = [
     "DrydenParameters",
     "SectionCoefficients",
     "WindField",
+    "added_mass_terms_k",
     "aero_wrenches_k",
     "build_aero",
     "constant_wind",
@@ -73,6 +75,9 @@ def warm() -> None:
         wb = wind_in_bodies_k(_np.tile(_np.eye(3), (n_b, 1, 1)), _np.eye(3), _np.zeros(3))
         aero_wrenches_k(model.tables, bv, wb, 1.2, 0.1, 0.2, 0.3)
         model.loads(bv, rho=1.2, wind_b=wb)
-        model.added_mass(rho=1.2)
+        ma = model.added_mass(rho=1.2)
+        nv = n_b + 5
+        added_mass_terms_k(ma, _np.zeros((n_b, 6, nv)), _np.zeros((n_b, n_b - 1, 6, nv)),
+                           _np.zeros(nv))
     isa_k(0.0)
     wind_at_k(0.0, 0.1, _np.zeros((3, 3)), 0.05)

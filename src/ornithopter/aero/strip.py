@@ -52,6 +52,7 @@ from ornithopter.aero.sections import N_SECTION, section_coefficients_k
 __all__ = [
     "N_STRIP",
     "STRIP_COLS",
+    "added_mass_terms_k",
     "strip_added_mass_k",
     "strip_loads_k",
 ]
@@ -175,3 +176,78 @@ def strip_added_mass_k(s_body: np.ndarray, s_tab: np.ndarray, rho: float,
             for s in range(3):
                 out[b, 3 + r, 3 + s] += ia * row[12 + r] * row[12 + s]
     return out
+
+
+@njit(cache=True)
+def added_mass_terms_k(ma: np.ndarray, jac: np.ndarray, djac: np.ndarray,
+                       v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Generalized added-mass matrix and bias for the equations of motion.
+
+    With ``y_b = J_b(theta) v`` the twist of body b in its own axes,
+    ``y_dot_b = J_b v_dot + (sum_k dJ_b/dtheta_k theta_dot_k) v``, and the added-mass
+    wrench ``-M_a,b y_dot_b``, the equations of motion become
+    ``(M + M_add) v_dot + C v + g + b_add = tau + a`` with::
+
+        M_add = sum_b J_b^T M_a,b J_b,   b_add = sum_b J_b^T M_a,b Jdot_b v
+
+    Parameters
+    ----------
+    ma : (n_b, 6, 6)
+        Added-mass matrices (:func:`strip_added_mass_k`).
+    jac : (n_b, 6, n_v)
+        Body-frame-origin Jacobians (``multibody.kernels.body_jacobians_k``).
+    djac : (n_b, n_j, 6, n_v)
+        Their partial derivatives by each joint angle (``jacobian_derivatives_k``).
+    v : (n_v,)
+        Quasi-velocities [u v w p q r theta_dot].
+
+    Returns
+    -------
+    m_add : (n_v, n_v)
+    b_add : (n_v,)
+    """
+    nb = jac.shape[0]
+    nv = jac.shape[2]
+    nj = djac.shape[1]
+    m_add = np.zeros((nv, nv))
+    b_add = np.zeros(nv)
+    mj = np.zeros((6, nv))
+    jdv = np.zeros(6)
+    for b in range(nb):
+        nz = False
+        for r in range(6):
+            for c in range(6):
+                if ma[b, r, c] != 0.0:
+                    nz = True
+        if not nz:
+            continue
+        for r in range(6):
+            for c in range(nv):
+                s = 0.0
+                for k in range(6):
+                    s += ma[b, r, k] * jac[b, k, c]
+                mj[r, c] = s
+        for r in range(nv):
+            for c in range(nv):
+                s = 0.0
+                for k in range(6):
+                    s += jac[b, k, r] * mj[k, c]
+                m_add[r, c] += s
+        for r in range(6):
+            s = 0.0
+            for k in range(nj):
+                td = v[6 + k]
+                if td == 0.0:
+                    continue
+                for c in range(nv):
+                    s += djac[b, k, r, c] * td * v[c]
+            jdv[r] = s
+        for r in range(nv):
+            s = 0.0
+            for k in range(6):
+                t = 0.0
+                for c in range(6):
+                    t += ma[b, k, c] * jdv[c]
+                s += jac[b, k, r] * t
+            b_add[r] += s
+    return m_add, b_add
