@@ -79,7 +79,7 @@ def _vec3(v: ArrayLike, name: str) -> np.ndarray:
 
 def _unit_quat(q: ArrayLike, name: str = "q") -> np.ndarray:
     arr = _quat(q, name)
-    norm = np.linalg.norm(arr, axis=-1, keepdims=True)
+    norm = np.sqrt(np.einsum("...i,...i->...", arr, arr))[..., None]  # faster than linalg.norm
     if np.any(norm < 1e-12):
         raise ModelError(f"{name} has zero norm: not an attitude")
     return arr / norm
