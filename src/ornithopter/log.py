@@ -270,7 +270,8 @@ class ChannelInfo:
 
     ``kind`` drives validation: "attitude" and "angle" channels are checked for degrees
     passed as radians (|value| > 2 pi), "rate" channels for rates far beyond physical,
-    "wrapped" angles are unwrapped before interpolation.
+    "wrapped" angles (period 2 pi) and the "phase" (period 1) are unwrapped before
+    interpolation.
     """
 
     name: str
@@ -310,7 +311,8 @@ def _build_channels() -> dict[str, ChannelInfo]:
         c("wing_angle_left", "rad", "", "left wing angle (tip up +)", "angle"),
         c("wing_angle_right", "rad", "", "right wing angle (tip up +)", "angle"),
         c("flap_freq", "Hz", "", "flapping frequency"),
-        c("stroke_phase", "-", "", "stroke phase in [0, 1), 0 at the top of the stroke"),
+        c("stroke_phase", "-", "", "stroke phase in [0, 1), 0 at the top of the stroke",
+          "phase"),
         c("throttle", "-", "", "throttle command in [0, 1]"),
         c("elevator", "rad", "", "tail pitch command", "angle"),
         c("rudder", "rad", "", "tail roll command", "angle"),
@@ -917,7 +919,8 @@ class FlightLog:
         Notes
         -----
         With ``method="linear"``, channels of kind "wrapped" (``phi``, ``psi``) are
-        unwrapped before and wrapped to (-pi, pi] after interpolation, and the attitude
+        unwrapped before and wrapped to (-pi, pi] after interpolation, ``stroke_phase``
+        likewise with period 1 into [0, 1), and the attitude
         quaternion ``q0..q3`` (when all four share their samples) is interpolated
         component-wise after making consecutive samples sign-consistent, then
         renormalised with q0 >= 0 (normalised linear interpolation, "nlerp"; it differs
@@ -949,8 +952,9 @@ class FlightLog:
             if quat_done and name in _QUAT:
                 continue
             info = CHANNELS.get(name)
-            wrapped = method == "linear" and info is not None and info.kind == "wrapped"
-            out[name] = _interp_channel(self._t, values, t_arr, method, wrapped)
+            kind = info.kind if (method == "linear" and info is not None) else ""
+            period = {"wrapped": 2.0 * np.pi, "phase": 1.0}.get(kind)
+            out[name] = _interp_channel(self._t, values, t_arr, method, period)
         ordered = {k: out[k] for k in self._channels}
         return self._new(t_arr, ordered)
 
@@ -989,7 +993,7 @@ def _rebuild(
 
 
 def _interp_channel(
-    t: np.ndarray, values: np.ndarray, t_new: np.ndarray, method: str, wrapped: bool
+    t: np.ndarray, values: np.ndarray, t_new: np.ndarray, method: str, period: float | None
 ) -> np.ndarray:
     ok = np.isfinite(values)
     ts, vs = t[ok], values[ok]
@@ -1002,9 +1006,12 @@ def _interp_channel(
         if ts.size == 1:
             out[inside] = vs[0]
             return out
-        if wrapped:
-            res = np.interp(tn, ts, np.unwrap(vs))
-            res = np.pi - np.mod(np.pi - res, 2.0 * np.pi)  # wrap to (-pi, pi]
+        if period is not None:
+            res = np.interp(tn, ts, np.unwrap(vs, period=period))
+            if period == 1.0:
+                res = np.mod(res, 1.0)  # phase in [0, 1)
+            else:
+                res = np.pi - np.mod(np.pi - res, 2.0 * np.pi)  # angle in (-pi, pi]
             # keep samples that were exactly hit identical to the input
             hit = np.searchsorted(ts, tn)
             hit = np.clip(hit, 0, ts.size - 1)

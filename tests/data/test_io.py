@@ -166,6 +166,11 @@ def test_csv_bad_middle_line_is_an_error_naming_line_and_column(tmp_path):
         orn.read_log(p)
 
 
+def test_csv_quoted_fields(tmp_path):
+    log = orn.read_log(_write(tmp_path, '"t [s]","q [rad/s]"\n"0","1.5"\n"1",""\n'))
+    assert log["q"][0] == 1.5 and np.isnan(log["q"][1])
+
+
 def test_csv_crlf_bom_and_comments(tmp_path):
     p = _write(tmp_path, b"\xef\xbb\xbf# a tool\r\nt [s],q [deg/s]\r\n0,90\r\n1,180\r\n")
     log = orn.read_log(p)

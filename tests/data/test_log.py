@@ -233,6 +233,11 @@ def test_resample_unwraps_heading():
     log = FlightLog.from_arrays([0.0, 1.0], {"psi": [3.1, -3.1]})
     mid = log.resample([0.5])["psi"][0]
     assert abs(abs(mid) - math.pi) < 1e-12  # through +-pi, not through 0
+    # the stroke phase wraps from 1 to 0 at the top of each stroke
+    t = np.arange(9) * 0.1
+    ph = np.mod(0.3 * np.arange(9), 1.0)  # 0.3 of a stroke per sample
+    r = FlightLog.from_arrays(t, {"stroke_phase": ph}).resample(t[:-1] + 0.05)
+    assert np.allclose(r["stroke_phase"], np.mod(0.3 * np.arange(8) + 0.15, 1.0))
 
 
 def test_resample_quaternion_nlerp_close_to_slerp_and_sign_invariant():

@@ -158,6 +158,8 @@ def read_csv(path: str | Path) -> RawTable:
 
 def _to_float(field: str) -> float:
     s = field.strip()
+    if len(s) >= 2 and s[0] == s[-1] == '"':  # a quoted number
+        s = s[1:-1].strip()
     return float("nan") if s == "" else float(s)
 
 
