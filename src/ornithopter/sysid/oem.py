@@ -487,6 +487,20 @@ def _noise_cov(res, kind):
     return r + floor * np.eye(r.shape[0])
 
 
+def _information(ss, res, rinv):
+    """M = Σ Sᵀ R⁻¹ S and g = Σ Sᵀ R⁻¹ ν through a Cholesky factor (BLAS products)."""
+    L = np.linalg.cholesky(rinv)  # R⁻¹ = L Lᵀ
+    M = 0.0
+    g = 0.0
+    for s, v in zip(ss, res):
+        sw = np.tensordot(s, L, axes=([1], [0]))  # (N, n_q, n_y): Lᵀ S_i
+        sw = np.swapaxes(sw, 1, 2).reshape(-1, s.shape[2])
+        vw = (v @ L).reshape(-1)
+        M = M + sw.T @ sw
+        g = g + sw.T @ vw
+    return 0.5 * (M + M.T), g
+
+
 def _cost(res, rinv):
     return 0.5 * sum(float(np.einsum("iy,yz,iz->", v, rinv, v)) for v in res)
 
@@ -539,6 +553,7 @@ def output_error(
     max_iter: int = 50,
     ftol: float = 1e-10,
     xtol: float = 1e-8,
+    rtol_noise: float = 1e-6,
     max_lag: int | str | None = "auto",
     raise_on_failure: bool = False,
 ) -> OutputErrorResult:
@@ -553,7 +568,8 @@ def output_error(
     step does not lower J (same R), Levenberg damping (M + λ diag M) with λ rising ×10 is
     tried (Maine & Iliff 1986). Parameters are kept inside ``bounds`` (a bound that is
     hit fixes that parameter for the step). Converged when the relative cost change is
-    below ``ftol`` or the largest relative step below ``xtol``. At the estimate,
+    below ``ftol`` or the largest relative step below ``xtol`` and the re-estimated R
+    has settled (``rtol_noise``). At the estimate,
     Cov = M⁻¹ gives the Cramér–Rao bounds (white residuals); the corrected covariance
     M⁻¹ [Σ_i Σ_j GᵢᵀC(j−i)G_j] M⁻¹, G = R⁻¹S, C the residual autocorrelation, accounts
     for coloured residuals (Morelli & Klein 1997; Klein & Morelli eq. 6.51).
@@ -585,7 +601,11 @@ def output_error(
     max_iter : int, default 50
         Iteration limit.
     ftol, xtol : float
-        Convergence tolerances (relative cost change, relative parameter step).
+        Convergence tolerances (relative cost change with R fixed, relative parameter
+        step): either must be met ...
+    rtol_noise : float, default 1e-6
+        ... and then the relative change of the diagonal of R since the previous
+        iteration must be below this (the estimate and its weights are consistent).
     max_lag : int, "auto" or None, default "auto"
         Truncation lag of the residual autocorrelation in the corrected bounds
         (``None``: all lags; "auto": as :func:`ornithopter.sysid.lesq`).
@@ -669,14 +689,22 @@ def output_error(
     rel_step = np.inf
     it = 0
     ys, ss = prob.sensitivities(q, use_model)
+    small_step = False
+    r_prev = None
     for it in range(1, max_iter + 1):
         res = [m.y - y for m, y in zip(mans, ys)]
         R = _noise_cov(res, noise_cov)
+        if r_prev is not None:
+            d_noise = float(np.max(np.abs(np.diag(R) - np.diag(r_prev)) / np.diag(R)))
+            if small_step and d_noise < rtol_noise:
+                converged = True
+                it -= 1
+                break
+        r_prev = R
         rinv = np.linalg.inv(R)
         J = _cost(res, rinv)
         costs.append(0.5 * n_tot * np.linalg.slogdet(R)[1])
-        M = sum(np.einsum("iyq,yz,izr->qr", s, rinv, s) for s in ss)
-        g = sum(np.einsum("iyq,yz,iz->q", s, rinv, v) for s, v in zip(ss, res))
+        M, g = _information(ss, res, rinv)
         d = np.sqrt(np.diag(M))
         if np.any(d == 0):
             bad = [label[j] if j < p else f"q{j}" for j in np.flatnonzero(d == 0)]
@@ -725,9 +753,7 @@ def output_error(
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
         ys, ss = prob.sensitivities(q, use_model)
-        if rel_cost < ftol or rel_step < xtol:
-            converged = True
-            break
+        small_step = rel_cost < ftol or rel_step < xtol
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
                f"(cost {costs[-1]:.6g}, last relative step {rel_step:.3g})")
@@ -739,7 +765,7 @@ def output_error(
     R = _noise_cov(res, noise_cov)
     rinv = np.linalg.inv(R)
     costs.append(0.5 * n_tot * np.linalg.slogdet(R)[1])
-    M = sum(np.einsum("iyq,yz,izr->qr", s, rinv, s) for s in ss)
+    M, _ = _information(ss, res, rinv)
     d = np.sqrt(np.diag(M))
     Ms = M / np.outer(d, d)
     cond = np.linalg.cond(Ms)
