@@ -23,14 +23,14 @@ from ornithopter.errors import LogError
 from ornithopter.rotations import dcm_to_quat, euler_to_quat, quat_angle, quat_to_dcm
 
 G0 = 9.80665
-RNG = np.random.default_rng(20260314)
+SEED = 20260314
 
 
-def _truth(n=40):
+def _truth(rng, n=40):
     t = 12.0 + np.arange(n) * 0.01
-    eul = np.column_stack([RNG.uniform(-1.2, 1.2, n), RNG.uniform(-1.2, 1.2, n),
-                           RNG.uniform(-3.1, 3.1, n)])
-    return t, eul, RNG.normal(size=(n, 3)), RNG.normal(size=(n, 3))
+    eul = np.column_stack([rng.uniform(-1.2, 1.2, n), rng.uniform(-1.2, 1.2, n),
+                           rng.uniform(-3.1, 3.1, n)])
+    return t, eul, rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
 
 
 def _csv(path, columns: dict[str, np.ndarray]):
@@ -58,12 +58,13 @@ def test_axes_matrix_by_hand():
 
 
 def test_crazyflie_log(tmp_path):
-    t, eul, rates, acc = _truth()
+    rng = np.random.default_rng(SEED)
+    t, eul, rates, acc = _truth(rng)
     phi, theta, psi = eul.T
     n = t.size
-    x_ned = RNG.normal(size=(n, 3))
-    mag = RNG.normal(size=(n, 3)) * 3e-5
-    thr = RNG.uniform(0, 1, n)
+    x_ned = rng.normal(size=(n, 3))
+    mag = rng.normal(size=(n, 3)) * 3e-5
+    thr = rng.uniform(0, 1, n)
     # the Crazyflie's view: FLU body = diag(1,-1,-1) FRD, NWU world = diag(1,-1,-1) NED;
     # conjugating by the half turn about x gives C_cf = Rz(-psi) Ry(-theta) Rx(phi), and
     # the firmware logs pitch with the opposite sign, so logged pitch = +theta.
@@ -107,7 +108,8 @@ def test_crazyflie_at_rest_reads_minus_g():
 
 
 def test_quaternion_in_other_frames_and_orders():
-    t, eul, _, _ = _truth()
+    rng = np.random.default_rng(SEED)
+    t, eul, _, _ = _truth(rng)
     q_nb = euler_to_quat(eul)
     # NWU/FLU: conjugation by the half turn about x: (q0, q1, -q2, -q3)
     q_cf = q_nb * np.array([1.0, 1.0, -1.0, -1.0])
@@ -135,9 +137,10 @@ def test_quaternion_in_other_frames_and_orders():
 
 
 def test_mocap_yup_map(tmp_path):
-    t, eul, _, _ = _truth()
+    rng = np.random.default_rng(SEED)
+    t, eul, _, _ = _truth(rng)
     q_nb = euler_to_quat(eul)
-    pos = RNG.normal(size=(t.size, 3))
+    pos = rng.normal(size=(t.size, 3))
     # room axes: x west, y up, z north; body at rest: x left, y up, z forward.
     # A = the source axes in our axes (columns), the same matrix for world and body here
     A = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -160,8 +163,9 @@ def test_mocap_yup_map(tmp_path):
 def test_enu_flu_euler_closed_form():
     # REP-103 style ENU/FLU yaw-pitch-roll: phi = roll, theta = -pitch, psi = pi/2 - yaw
     n = 30
-    yaw, pitch, roll = (RNG.uniform(-3, 3, n), RNG.uniform(-1.2, 1.2, n),
-                        RNG.uniform(-3, 3, n))
+    rng = np.random.default_rng(SEED)
+    yaw, pitch, roll = (rng.uniform(-3, 3, n), rng.uniform(-1.2, 1.2, n),
+                        rng.uniform(-3, 3, n))
     raw = RawTable("enu", {"t": np.arange(n) * 1.0, "Y": np.degrees(yaw),
                            "P": np.degrees(pitch), "R": np.degrees(roll)})
     spec = {"time": {"column": "t"},
@@ -180,7 +184,8 @@ def test_enu_flu_euler_closed_form():
 
 def test_extrinsic_xyz_equals_intrinsic_zyx():
     # rotating about fixed x, y, z by (phi, theta, psi) = Rz Ry Rx = our 3-2-1 attitude
-    t, eul, _, _ = _truth()
+    rng = np.random.default_rng(SEED)
+    t, eul, _, _ = _truth(rng)
     raw = RawTable("e", {"t": t, "r": eul[:, 0], "p": eul[:, 1], "y": eul[:, 2]})
     spec = {"time": {"column": "t"},
             "attitude": {"euler": {"columns": ["r", "p", "y"], "sequence": "xyz"}}}
@@ -191,7 +196,8 @@ def test_extrinsic_xyz_equals_intrinsic_zyx():
 
 def test_vectors_scalars_scale_offset_sign():
     n = 5
-    vel_enu = RNG.normal(size=(n, 3))
+    rng = np.random.default_rng(SEED)
+    vel_enu = rng.normal(size=(n, 3))
     raw = RawTable("v", {"ts": np.arange(n) * 2000.0, "ve": vel_enu[:, 0], "vn": vel_enu[:, 1],
                          "vu": vel_enu[:, 2], "pwm": np.linspace(1000, 2000, n),
                          "tail": np.linspace(-10, 10, n), "volt_mv": np.full(n, 3700.0)})

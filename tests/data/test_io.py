@@ -60,7 +60,8 @@ def flight_logs(draw):
 
 
 @pytest.mark.parametrize("ext", EXTS)
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(log=flight_logs())
 def test_round_trip_is_exact(ext, log):
     with tempfile.TemporaryDirectory() as d:

@@ -16,7 +16,7 @@ from ornithopter.errors import LogError
 from ornithopter.log import FlightLog
 
 EXTS = ("csv", "parquet", "h5", "mat", "ulg")
-_FUZZ = settings(max_examples=40, deadline=None,
+_FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 

@@ -262,7 +262,7 @@ def test_resample_quaternion_nlerp_close_to_slerp_and_sign_invariant():
     assert np.all(qi[~on_sample, 0] >= 0)  # interpolated values are canonical (q0 >= 0)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.lists(st.floats(-1e6, 1e6), min_size=1, max_size=30), st.integers(0, 2))
 def test_resample_onto_own_time_is_identity(values, m):
     t = np.cumsum(np.full(len(values), 0.01))
