@@ -22,7 +22,7 @@ _EXPORTS: dict[str, str] = {
     "schroeder_phases": "inputs",
     "FlightModel": "flight",
     "FlightParams": "flight",
-    "simulate": "simulate",
+    "simulate": "simulation",
 }
 
 
@@ -30,7 +30,7 @@ def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         module = importlib.import_module(f"ornithopter.sim.{_EXPORTS[name]}")
         return getattr(module, name)
-    if name in ("inputs", "flight"):
+    if name in ("inputs", "flight", "simulation"):
         return importlib.import_module(f"ornithopter.sim.{name}")
     raise AttributeError(f"module 'ornithopter.sim' has no attribute {name!r}")
 

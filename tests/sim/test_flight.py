@@ -1,0 +1,205 @@
+"""The assembled flight model and the simulator (issue 3, items 4 and 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ornithopter as orn
+from ornithopter.errors import ModelError
+from ornithopter.sim.flight import N_BASE, flight_rhs_k, rk4_k
+from ornithopter.sim.inputs import Doublet
+
+# A hand-tuned cruise of the default vehicle (constant throttle and tail setting); the
+# periodic trim of the trim issue replaces it.
+CRUISE = {"throttle": 0.8, "elevator": -0.25, "rudder": 0.0}
+START = {"airspeed": 5.0, "pitch": 0.4}
+
+
+@pytest.fixture(scope="module")
+def model() -> orn.FlightModel:
+    return orn.FlightModel()
+
+
+def _x0(model, **kw):
+    args = dict(START, throttle=CRUISE["throttle"], servo_u=[CRUISE["elevator"], 0.0])
+    args.update(kw)
+    return model.initial_state(**args)
+
+
+def _u(model):
+    return np.array([CRUISE[k] for k in model.input_names])
+
+
+def _random_state(model, rng):
+    x = _x0(model)
+    x[7:10] = rng.normal([5.0, 0.0, 0.5], [1.0, 0.5, 0.5])
+    x[10:13] = rng.normal(0.0, 1.0, 3)
+    q = rng.normal(size=4)
+    x[3:7] = q / np.linalg.norm(q)
+    x[N_BASE] = rng.uniform(3.0, 5.0)
+    x[N_BASE + 1] = rng.uniform(0.0, 3.0)
+    x[N_BASE + 2:] = rng.normal(0.0, 0.2, x.size - N_BASE - 2)
+    return x
+
+
+def test_rhs_equals_assembly_from_public_parts(model):
+    """The compiled RHS = multibody prescribed dynamics + aero + actuators, assembled here
+    from the validated Python APIs of each part (a second assembly of the same model)."""
+    rng = np.random.default_rng(7)
+    sysm = model.system
+    from ornithopter.rotations import quat_derivative, quat_rotate
+
+    for _ in range(10):
+        x = _random_state(model, rng)
+        u = _u(model) + rng.normal(0, 0.1, model.n_u)
+        xdot = model.rhs(0.3, x, u)
+        # actuators
+        act_dot, wing, servo = model.actuators.derivatives(x[N_BASE:], throttle=u[0],
+                                                           servo_u=u[1:])
+        nj = sysm.n_j
+        theta, thd, thdd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
+        for role in ("wing_right", "wing_left"):
+            j = model.vehicle.joint_index(role)
+            theta[j], thd[j], thdd[j] = wing
+        for i, s in enumerate(model.actuators.servos):
+            theta[s.joint], thd[s.joint], thdd[s.joint] = servo[i]
+        p = np.concatenate([x[0:3], x[3:7], theta])
+        v = np.concatenate([x[7:13], thd])
+        bv = sysm.body_velocities(p, v)
+        rho = orn.aero.atmosphere.isa(-x[2]).density
+        phase = x[N_BASE + 1] % 1.0
+        wr = model.aero.wrenches(bv, rho=float(rho), phase=phase, wing_angle=wing[0],
+                                 wing_rate=wing[1])
+        ext = sysm.generalized_force(p, wr)
+        a6, _tau = sysm.prescribed_dynamics(p, v, thdd, external=ext)
+        expect = np.concatenate([quat_rotate(x[3:7], x[7:10]), quat_derivative(x[3:7], x[10:13]),
+                                 a6, act_dot])
+        np.testing.assert_allclose(xdot, expect, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("density", [0.0])
+def test_rk4_converges_at_fourth_order(model, density):
+    model = orn.FlightModel(density=density)
+    x0 = _x0(model)
+    u = _u(model)
+    T = 0.25
+
+    def final(dt):
+        n = round(T / dt)
+        X, ok = rk4_k(x0, 0.0, dt, n, np.tile(u, (2 * n + 1, 1)), model.params)
+        assert ok
+        return X[-1]
+
+    ref = final(1.25e-4)
+    e1 = np.linalg.norm(final(2e-3) - ref)
+    e2 = np.linalg.norm(final(1e-3) - ref)
+    assert 12.0 < e1 / e2 < 20.0, e1 / e2
+
+
+def test_dop853_reference_agrees_with_rk4(model):
+    x0 = _x0(model)
+    a = orn.simulate(model, 0.2, controls=CRUISE, x0=x0, sensors=False)
+    b = orn.simulate(model, 0.2, controls=CRUISE, x0=x0, sensors=False, method="dop853")
+    # RK4 at 1 ms is accurate to ~1e-5 here (the section curves are C1 at the stall blend)
+    for ch in ("u", "w", "q", "theta", "z"):
+        np.testing.assert_allclose(a[ch], b[ch], atol=5e-5)
+
+
+def test_mirror_symmetric_flight_stays_symmetric(model):
+    log = orn.simulate(model, 1.0, controls=CRUISE, x0=_x0(model), sensors=False)
+    for ch in ("v", "p", "r", "phi", "psi", "y", "aero_fy", "aero_mx", "aero_mz"):
+        assert np.max(np.abs(log[ch])) < 1e-9, ch
+    assert np.max(np.abs(log["q"])) > 0.1  # while the longitudinal motion is lively
+
+
+def test_flying_check_ten_seconds(model):
+    """Constant throttle and tail from a hand-tuned start: it flaps forward for 10 s at a few
+    m/s without crashing, pitch and heave oscillating at the flapping frequency."""
+    log = orn.simulate(model, 10.0, controls=CRUISE, x0=_x0(model), seed=3)
+    V = log["airspeed"]
+    assert 2.0 < V.min() and V.max() < 15.0
+    assert abs(log["z"][-1] - log["z"][0]) < 10.0  # no crash, no runaway climb
+    assert np.max(np.abs(log["theta"])) < 1.2
+    f_flap = np.mean(log["flap_freq"][-5000:])
+    assert 4.0 < f_flap < 5.5
+    # dominant line of q and of the heave acceleration over the last 5 s
+    t = log.t[-5000:]
+    for ch in ("q", "wdot"):
+        y = log[ch][-5000:] - log[ch][-5000:].mean()
+        f = np.fft.rfftfreq(t.size, t[1] - t[0])
+        spec = np.abs(np.fft.rfft(y * np.hanning(t.size)))
+        band = f > 1.0
+        f_peak = f[band][np.argmax(spec[band])]
+        assert abs(f_peak - f_flap) < 0.3 or abs(f_peak - 2 * f_flap) < 0.3, (ch, f_peak)
+    # the oscillation is large, like the book's (pitch rate of order rad/s)
+    assert np.ptp(log["q"][-1000:]) > 1.0
+
+
+def test_wing_angle_follows_the_crank(model):
+    log = orn.simulate(model, 0.5, controls=CRUISE, x0=_x0(model), sensors=False)
+    s = model.vehicle.stroke
+    np.testing.assert_allclose(log["wing_angle"], s.angle(log["crank_phase"]), atol=1e-12)
+    assert np.all((log["stroke_phase"] >= 0) & (log["stroke_phase"] < 1))
+
+
+def test_inputs_move_the_tail(model):
+    dbl = Doublet(amplitude=0.1, width=0.2, start=0.1)
+    log = orn.simulate(model, 0.6, {"elevator": dbl}, controls=CRUISE, x0=_x0(model),
+                       sensors=False)
+    np.testing.assert_allclose(log["elevator"], CRUISE["elevator"] + dbl(log.t), atol=1e-12)
+    # the servo follows the command with a lag: tail pitch moves up then down
+    tp = log["tail_pitch"]
+    assert tp[log.t < 0.3].max() > CRUISE["elevator"] + 0.05
+    assert tp[(log.t > 0.3) & (log.t < 0.55)].min() < CRUISE["elevator"] - 0.05
+
+
+def test_sensors_sampled_at_their_rates(model):
+    log = orn.simulate(model, 1.0, controls=CRUISE, x0=_x0(model), seed=5)
+    gy = log["gyro_y"]
+    sampled = np.isfinite(gy)
+    imu_rate = model.sensors[0].gyro.rate
+    assert sampled.sum() == pytest.approx(imu_rate * 1.0, abs=2)
+    # gyro = true pitch rate + small errors (noise, bias, filter lag)
+    err = gy[sampled] - log["q"][sampled]
+    assert np.sqrt(np.mean(err**2)) < 0.3 * np.std(log["q"])
+    # accelerometer = specific force at the IMU, rebuilt here from the logged truth
+    from ornithopter.rotations import quat_to_dcm
+
+    imu = model.sensors[0]
+    nu = np.stack([log[c] for c in "uvw"], axis=1)
+    w = np.stack([log[c] for c in "pqr"], axis=1)
+    wd = np.stack([log[c] for c in ("pdot", "qdot", "rdot")], axis=1)
+    a = np.stack([log[c] for c in ("udot", "vdot", "wdot")], axis=1) + np.cross(w, nu)
+    r = np.asarray(imu.location)
+    C = quat_to_dcm(np.stack([log[f"q{i}"] for i in range(4)], axis=1))
+    g_b = np.einsum("nji,j->ni", C, [0.0, 0.0, 9.80665])
+    f = a + np.cross(wd, r) + np.cross(w, np.cross(w, r)) - g_b
+    acc = np.stack([log[f"acc_{c}"] for c in "xyz"], axis=1)
+    ok = np.isfinite(acc[:, 0])
+    ok[: int(0.05 / 1e-3)] = False  # anti-alias filter start-up
+    err = acc[ok] - f[ok]
+    assert np.sqrt(np.mean(err**2)) < 0.15 * np.std(f[ok])
+
+
+def test_bad_arguments_raise(model):
+    with pytest.raises(ModelError):
+        orn.simulate(model, -1.0)
+    with pytest.raises(ModelError):
+        orn.simulate(model, 1.0, {"aileron": 0.1})
+    with pytest.raises(ModelError):
+        orn.simulate(model, 1.0, controls={"flaps": 1.0})
+    with pytest.raises(ModelError):
+        orn.simulate(model, 1.0, x0=np.zeros(3))
+    with pytest.raises(ModelError):
+        orn.simulate(model, 1.0, method="euler")
+    with pytest.raises(TypeError):
+        orn.simulate(model, 1.0, controlz=CRUISE)
+    with pytest.raises(ModelError):
+        model.rhs(0.0, np.zeros(model.n_x), _u(model))  # zero quaternion
+
+
+def test_compiled_rhs_direct_call_matches_wrapper(model):
+    x = _x0(model)
+    u = _u(model)
+    np.testing.assert_array_equal(model.rhs(0.0, x, u), flight_rhs_k(0.0, x, u, model.params))
