@@ -184,7 +184,8 @@ def plot_vehicle(veh: Vehicle, *, phase: float = 0.0) -> Figure:
     ax.set_ylabel("-y, left [m]")
     ax.set_zlabel("-z, up [m]")
     ax.set_proj_type("ortho")
-    ax.view_init(elev=20, azim=-155)  # from behind the left wing, slightly above
+    # from behind and above: neither wing is seen edge-on for wing angles below ~59 deg
+    ax.view_init(elev=30, azim=-160)
     try:
         wing = f", wing angle {np.degrees(d.theta[veh.joint_index('wing_right')]):.1f} deg"
     except KeyError:
