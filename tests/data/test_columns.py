@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import ornithopter as orn
 from ornithopter.data.io._raw import RawTable
@@ -285,3 +287,31 @@ def test_shipped_maps_load():
         cmap = load_column_map(column_map_path(name))
         assert cmap.name and cmap.time.column
     assert math.isclose(load_column_map("crazyflie").scalars[0].scale, 1 / 65535)
+
+
+# ---------------------------------------------------------------- fuzzing map specs
+_leaf = (st.none() | st.booleans() | st.integers(-3, 3) | st.floats(allow_nan=True)
+         | st.sampled_from(["t", "deg", "FLU", "NED", "ZYX", "wxyz", "q", "gyro_x", "a", ""]))
+_keys = st.sampled_from(["map", "time", "channels", "vectors", "attitude", "column", "columns",
+                         "unit", "frame", "channels", "quaternion", "euler", "sequence", "q",
+                         "world", "body", "outputs", "missing", "scale", "signs", "x"])
+_spec = st.recursive(_leaf, lambda kids: st.lists(kids, max_size=4)
+                     | st.dictionaries(_keys, kids, max_size=5), max_leaves=25)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(spec=st.dictionaries(_keys, _spec, max_size=5), valid_time=st.booleans(),
+       section=st.sampled_from(["channels", "vectors", "attitude"]),
+       body=st.dictionaries(_keys, _spec, max_size=4))
+def test_random_map_specs_raise_only_log_error(spec, valid_time, section, body):
+    if valid_time:  # get past the time table to the channel, vector and attitude checks
+        spec = {**spec, "time": {"column": "t"}, section: body}
+    try:
+        cmap = load_column_map(spec)
+    except LogError:
+        return
+    raw = RawTable("r", {"t": [0.0, 1.0], "a": [1.0, 2.0], "q": [0.5, 0.5]})
+    try:
+        cmap.apply(raw)
+    except LogError:
+        pass
