@@ -199,3 +199,14 @@ def test_coloured_middle_equals_direct_double_sum():
                 mid += g[i].T @ c @ g[j]  # Klein & Morelli eq. 6.51 middle term
         np.testing.assert_allclose(_coloured_middle_oe(s, v, rinv, lag), 0.5 * (mid + mid.T),
                                    rtol=1e-10, atol=1e-10)
+
+
+def test_levenberg_fallback_from_an_unstable_start():
+    t, u, x = _record()
+    z = x + SIGMA * np.random.default_rng(3).standard_normal(x.shape)
+    near = output_error(MODEL, Manoeuvre(t, u, z), TRUE * 1.05)
+    far = output_error(MODEL, Manoeuvre(t, u, z), np.array([1.0, -1.0, 1.0, -1.0]))
+    assert far.converged and far.levenberg_steps > 0
+    np.testing.assert_allclose(far.theta, near.theta, rtol=1e-6)
+    # the concentrated ML cost never increases over accepted iterates
+    assert np.all(np.diff(far.cost_history) <= 1e-9 * np.abs(far.cost_history[:-1]))

@@ -101,12 +101,44 @@ class Input3211:
 
 
 def doublet(t: ArrayLike, *, amplitude: float, width: float, start: float = 0.0) -> np.ndarray:
-    """Doublet sampled on a time grid (see :class:`Doublet`) [input unit]."""
+    """Doublet sampled on a time grid (see :class:`Doublet`).
+
+    Parameters
+    ----------
+    t : array_like
+        Times [s].
+    amplitude : float
+        Pulse height [input unit].
+    width : float
+        Duration of each half [s].
+    start : float, default 0
+        Leading edge [s].
+
+    Returns
+    -------
+    ndarray, like ``t`` [input unit]
+    """
     return Doublet(amplitude, width, start)(t)
 
 
 def input_3211(t: ArrayLike, *, amplitude: float, unit: float, start: float = 0.0) -> np.ndarray:
-    """3-2-1-1 input sampled on a time grid (see :class:`Input3211`) [input unit]."""
+    """3-2-1-1 input sampled on a time grid (see :class:`Input3211`).
+
+    Parameters
+    ----------
+    t : array_like
+        Times [s].
+    amplitude : float
+        Pulse height [input unit].
+    unit : float
+        Shortest pulse Δ [s] (the pulses last 3Δ, 2Δ, Δ, Δ).
+    start : float, default 0
+        Leading edge [s].
+
+    Returns
+    -------
+    ndarray, like ``t`` [input unit]
+    """
     return Input3211(amplitude, unit, start)(t)
 
 

@@ -335,7 +335,19 @@ def state_equation_error(
 def frequency_response(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, frequencies: np.ndarray
 ) -> np.ndarray:
-    """G(jω) = C(jωI − A)⁻¹B + D at the frequencies [Hz], shape (M, n_y, n_u)."""
+    """Frequency response G(jω) = C(jωI − A)⁻¹B + D of a continuous-time model.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        State-space matrices (n_x, n_x), (n_x, n_u), (n_y, n_x), (n_y, n_u).
+    frequencies : ndarray (M,)
+        [Hz].
+
+    Returns
+    -------
+    ndarray (M, n_y, n_u), complex
+    """
     A, B, C, D = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (A, B, C, D))
     w = 2 * np.pi * np.atleast_1d(np.asarray(frequencies, dtype=float))
     n = A.shape[0]

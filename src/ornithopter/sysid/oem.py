@@ -669,8 +669,6 @@ def output_error(
             if x0.size != prob.n_x:
                 raise IdentificationError(f"manoeuvre {i}: x0 must have {prob.n_x} entries")
             q[off : off + prob.n_x] = x0
-        if estimate_bias:  # start from the mean offset of the first simulation below
-            pass
     y0 = prob.outputs(q)
     if y0 is None:
         raise ConvergenceError("the model cannot be simulated at params0 (non-finite outputs)")
