@@ -167,6 +167,13 @@ def test_csv_bad_middle_line_is_an_error_naming_line_and_column(tmp_path):
         orn.read_log(p)
 
 
+def test_tsv_with_empty_last_field(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        log = orn.read_log(_write(tmp_path, "t\tq\tu\n0\t1\t2\n1\t3\t\n", "f.tsv"))
+    assert len(log) == 2 and np.isnan(log["u"][1])
+
+
 def test_csv_quoted_fields(tmp_path):
     log = orn.read_log(_write(tmp_path, '"t [s]","q [rad/s]"\n"0","1.5"\n"1",""\n'))
     assert log["q"][0] == 1.5 and np.isnan(log["q"][1])

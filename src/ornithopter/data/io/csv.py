@@ -133,7 +133,8 @@ def read_csv(path: str | Path) -> RawTable:
         names.append(name)
         units[name] = unit
     first_data = lineno + 1  # 1-based line number of the first data line
-    body = raw[pos:].rstrip()
+    # trailing blank lines go; a trailing tab stays when it is the delimiter (empty field)
+    body = raw[pos:].rstrip(b"\r\n \x0b\x0c" + (b"" if delim == "\t" else b"\t"))
     ncol = len(names)
     if body:
         k = body.rfind(b"\n")
@@ -149,7 +150,7 @@ def read_csv(path: str | Path) -> RawTable:
                 LogWarning,
                 stacklevel=3,
             )
-            body = body[:k].rstrip() if k >= 0 else b""
+            body = body[:k].rstrip(b"\r\n") if k >= 0 else b""
     values = _parse_body(body, delim, ncol, src, first_data)
     columns = {name: values[:, j] for j, name in enumerate(names)}
     time = "t" if "t" in names else None
