@@ -64,7 +64,12 @@ def test_stepwise_picks_true_structure_and_pse_definition():
         assert abs(res.fit.theta[i] - value) < 4 * res.fit.std_err_corrected[i]
     assert res.fit.names[0] == "bias"
     assert [h.action for h in res.history][:2] == ["start", "enter"]
-    assert "alpha*q" in res.table()
+    table = res.table()
+    assert "alpha*q" in table
+    assert len(res.excluded) == len(cand.names) - len(TRUE_TERMS)
+    assert all(f < 4.0 for f in res.f_to_enter)  # nothing left out would pass F-to-enter
+    row = next(line for line in table.splitlines() if line.startswith("de^3 "))
+    assert row.split()[-1] == "no"
 
 
 def test_orthogonal_functions_agree_with_stepwise():

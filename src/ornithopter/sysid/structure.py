@@ -196,6 +196,9 @@ class StepwiseResult:
         Every step taken.
     candidates : tuple of str
         All candidate names.
+    f_to_enter : tuple of float
+        For each candidate left out (in ``candidates`` order, skipping the selected), its
+        partial F to enter the final model.
     """
 
     selected: tuple[str, ...]
@@ -204,11 +207,25 @@ class StepwiseResult:
     sigma2_max: float
     history: tuple[StepRecord, ...]
     candidates: tuple[str, ...]
+    f_to_enter: tuple[float, ...] = ()
+
+    @property
+    def excluded(self) -> tuple[str, ...]:
+        """Candidates not in the model."""
+        return tuple(c for c in self.candidates if c not in self.selected)
 
     def table(self) -> str:
-        """SIDPAC-style table of every candidate: estimate, std err, % err, included."""
-        return format_table(self.fit, title=f"stepwise regression, PSE = {self.pse:.5g}",
+        """SIDPAC-style table: the model's terms (estimate, std err, % err, included), then
+        every excluded candidate with its partial F to enter."""
+        text = format_table(self.fit, title=f"stepwise regression, PSE = {self.pse:.5g}",
                             included=[True] * self.fit.n_params)
+        if not self.excluded:
+            return text
+        width = max(9, *(len(n) for n in self.candidates))
+        lines = [text, f"{'Excluded':<{width}}  {'F to enter':>13}  In"]
+        for name, f in zip(self.excluded, self.f_to_enter):
+            lines.append(f"{name:<{width}}  {f:>13.4g}  no")
+        return "\n".join(lines)
 
 
 def _pse(sse: float, n: int, n_p: int, s2max: float) -> float:
@@ -344,6 +361,16 @@ def stepwise(
     if not labels:
         raise IdentificationError("no regressor entered and bias=False: nothing to fit")
     fit = lesq(design(sel), z, names=labels)
+    f_enter = []
+    n_p1 = base.shape[1] + len(sel) + 1
+    for j in range(m):
+        if j in sel:
+            continue
+        if n_p1 >= n:
+            f_enter.append(float("nan"))
+            continue
+        s_new = _sse(design([*sel, j]), z)
+        f_enter.append((sse - s_new) / (s_new / (n - n_p1)) if s_new > 0 else np.inf)
     return StepwiseResult(
         selected=tuple(cand.names[j] for j in sel),
         fit=fit,
@@ -351,6 +378,7 @@ def stepwise(
         sigma2_max=s2max,
         history=tuple(history),
         candidates=cand.names,
+        f_to_enter=tuple(float(f) for f in f_enter),
     )
 
 
