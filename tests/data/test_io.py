@@ -23,7 +23,7 @@ EXTS = ("csv", "parquet", "h5", "mat")
 
 
 # ---------------------------------------------------------------- strategies
-_names = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,15}", fullmatch=True).filter(
+_names = st.from_regex(r"[A-Za-z][A-Za-z0-9_]{0,62}", fullmatch=True).filter(
     lambda s: s not in CHANNELS
 )
 _values = st.floats(allow_nan=True, allow_infinity=False, width=64)

@@ -177,6 +177,6 @@ def write_mat(log: FlightLog, path: str | Path) -> Path:
     def writer(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             scipy.io.savemat(fh, {"log": struct}, format="5", do_compression=True,
-                             oned_as="column")
+                             oned_as="column", long_field_names=True)
 
     return atomic_write(path, writer)
