@@ -23,10 +23,11 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 
 # command modules: each defines ``register(app)``
-_COMMANDS = ("vehicle", "demo")
+_COMMANDS = ("vehicle", "simulate", "demo")
 
 
 def _register() -> None:

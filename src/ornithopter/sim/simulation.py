@@ -97,7 +97,8 @@ def simulate(model: FlightModel, duration: float, inputs: Any = None, *,
              controls: Any = None, x0: np.ndarray | None = None, dt: float = 1e-3,
              wind: WindField | None = None, seed: int | np.random.Generator = 0,
              sensors: bool = True, method: str = "rk4", rtol: float = 1e-9,
-             atol: float = 1e-11, t0: float = 0.0) -> FlightLog:
+             atol: float = 1e-11, t0: float = 0.0,
+             progress: Callable[[float], None] | None = None) -> FlightLog:
     """Simulate a flight of ``model`` and return its log.
 
     Parameters
@@ -132,6 +133,8 @@ def simulate(model: FlightModel, duration: float, inputs: Any = None, *,
         Tolerances of the DOP853 reference.
     t0 : float
         Start time [s].
+    progress : callable, optional
+        Called with the fraction done (0-1] after each simulated second (RK4 only).
 
     Returns
     -------
@@ -167,10 +170,7 @@ def simulate(model: FlightModel, duration: float, inputs: Any = None, *,
     xa[3:7] = quat_normalize(xa[3:7])
     P = model.params_with_wind(wind)
     if method == "rk4":
-        X, ok = rk4_k(xa, float(t0), float(dt), n_steps, U, P)
-        if not ok:
-            k = int(np.argmax(~np.all(np.isfinite(X), axis=1)))
-            raise ModelError(f"the simulation diverged (non-finite state) at t = {t[k]:.4f} s")
+        X = _rk4_chunked(xa, t, dt, n_steps, U, P, progress)
     else:
         X = _dop853(xa, t, t_half, U, P, rtol=rtol, atol=atol)
     Ug = U[::2]
@@ -178,6 +178,26 @@ def simulate(model: FlightModel, duration: float, inputs: Any = None, *,
     return _make_log(model, t, X, Ug, aux, P, wind, seed=seed, sensors=sensors,
                      meta={"vehicle": model.vehicle.name, "seed": seed if isinstance(seed, int)
                            else None, "dt": dt, "method": method})
+
+
+def _rk4_chunked(x0, t, dt, n_steps, U, P, progress):
+    """RK4 in chunks of about one second of flight (for progress reports)."""
+    chunk = n_steps if progress is None else max(1, round(1.0 / dt))
+    X = np.empty((n_steps + 1, x0.size))
+    X[0] = x0
+    k = 0
+    while k < n_steps:
+        m = min(chunk, n_steps - k)
+        Xc, ok = rk4_k(X[k], float(t[k]), float(dt), m, U[2 * k: 2 * (k + m) + 1], P)
+        if not ok:
+            bad = int(np.argmax(~np.all(np.isfinite(Xc), axis=1)))
+            raise ModelError(f"the simulation diverged (non-finite state) at "
+                             f"t = {t[k + bad]:.4f} s")
+        X[k + 1: k + m + 1] = Xc[1:]
+        k += m
+        if progress is not None:
+            progress(k / n_steps)
+    return X
 
 
 def _dop853(x0, t, t_half, U, P, *, rtol, atol):
