@@ -365,3 +365,37 @@ def test_symmetric_flapping_keeps_lateral_states_zero(veh):
     assert np.abs(tr.v[:, LATERAL_V]).max() < 1e-12
     assert np.abs(tr.p[:, [1, 4, 6]]).max() < 1e-12
     np.testing.assert_allclose(tr.p[:, 7 + ir], tr.p[:, 7 + il], atol=1e-12)
+
+
+def test_rollout_and_tree_validation():
+    from ornithopter.errors import ModelError
+
+    sys = orn.MultibodySystem(chain_vehicle(13))
+    p0 = np.r_[0, 0, 0, 2.0, 0, 0, 0, np.zeros(sys.n_j)]  # non-unit q is normalised
+    v0 = np.zeros(sys.n_v)
+    tr = rollout(sys, p0, v0, dt=1e-3, n_steps=3)
+    assert np.linalg.norm(tr.p[:, 3:7], axis=1) == pytest.approx(1.0, abs=1e-15)
+    for kw in ({"dt": 0.0, "n_steps": 3}, {"dt": 1e-3, "n_steps": -1},
+               {"dt": 1e-3, "n_steps": 3, "tau": np.zeros((2, sys.n_j))},
+               {"dt": 1e-3, "n_steps": 3, "external": np.full(sys.n_v, np.inf)}):
+        with pytest.raises(ModelError):
+            rollout(sys, p0, v0, **kw)
+    with pytest.raises(TypeError):
+        rollout(sys, p0, v0, dt=1e-3, n_steps=3, tua=None)
+    veh = chain_vehicle(14)
+    leaf = dataclasses.replace(veh.bodies[4], mass=0.0, inertia=np.zeros((3, 3)))
+    with pytest.raises(ModelError, match="massless"):
+        orn.MultibodySystem(dataclasses.replace(veh, bodies=(*veh.bodies[:4], leaf)))
+    no_joint = dataclasses.replace(veh.bodies[3], joint=None)
+    with pytest.raises(ModelError, match="joint"):
+        orn.MultibodySystem(dataclasses.replace(veh, bodies=(*veh.bodies[:3], no_joint,
+                                                                *veh.bodies[4:])))
+
+
+def test_hamel_coefficients_with_non_unit_quaternion():
+    sys = orn.MultibodySystem(chain_vehicle(15))
+    rng = np.random.default_rng(32)
+    p, _ = random_state(sys, rng)
+    p[3:7] *= 3.0
+    np.testing.assert_allclose(sys.hamel_coefficients(p), se3_structure_constants(sys.n_v),
+                               atol=1e-12)

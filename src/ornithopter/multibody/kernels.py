@@ -684,7 +684,7 @@ def forward_dynamics_k(tree, q_nb, theta, v, tau, external):
         pos[3 + x] = q_nb[x]
     for x in range(nb - 1):
         pos[7 + x] = theta[x]
-    ok = _forward(tree, pos, v, tau, external, np.empty((nb, 3, 3)),
+    ok = _forward_i(tree, pos, v, tau, external, np.empty((nb, 3, 3)),
                   np.empty((nv, nv)), np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)),
                   np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)), np.zeros(nv),
                   np.empty(nv), np.empty(nv), np.empty(nv), out)
@@ -707,9 +707,9 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     nv = nb + 5
     nj = nb - 1
     E = np.empty((nb, 3, 3))
-    _joint_rotations(tree, theta, 0, E)
+    _joint_rotations_i(tree, theta, 0, E)
     M = np.empty((nv, nv))
-    _crba(tree, E, M, np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)))
+    _crba_i(tree, E, M, np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)))
     V = np.empty((nb, 6))
     A = np.empty((nb, 6))
     F = np.empty((nb, 6))
@@ -717,14 +717,14 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     for k in range(nj):
         vd[6 + k] = theta_dd[k]
     b = np.empty(nv)
-    _rnea(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], v, vd, 1.0, V, A, F, b)
+    _rnea_i(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], v, vd, 1.0, V, A, F, b)
     # b = M [0; theta_dd] + C v + g
     rhs = np.empty(6)
     for x in range(6):
         rhs[x] = external[x] - b[x]
     Mb = M[0:6, 0:6].copy()
     a = np.empty(6)
-    ok = _cholesky_solve(Mb, rhs, 6, a, np.empty(6))
+    ok = _cholesky_solve_i(Mb, rhs, 6, a, np.empty(6))
     tau = np.empty(nj)
     if not ok:
         a[:] = np.nan

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
+from math import isfinite
 
 import numpy as np
 
@@ -307,18 +308,21 @@ class MultibodySystem:
         return out
 
     def _vec(self, x: object, n: int, name: str) -> np.ndarray:
-        arr = np.asarray(x, dtype=float)
-        if not (arr.flags.c_contiguous and arr.flags.writeable):
-            arr = np.array(arr, dtype=float)
+        if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous \
+                and x.flags.writeable:
+            arr = x
+        else:
+            arr = np.array(x, dtype=float)
         if arr.shape != (n,):
             raise ModelError(f"{name} must have shape ({n},), got {arr.shape}")
-        if not np.isfinite(arr).all():
-            raise ModelError(f"{name} must be finite")
+        if not isfinite(arr @ arr):  # one pass; NaN and inf propagate into the sum
+            raise ModelError(f"{name} must be finite (and of a magnitude below 1e150)")
         return arr
 
     def _p(self, p: object) -> np.ndarray:
         arr = self._vec(p, self._np, "p")
-        if not (arr[3] * arr[3] + arr[4] * arr[4] + arr[5] * arr[5] + arr[6] * arr[6]) > 1e-12:
+        q0, q1, q2, q3 = arr[3:7].tolist()
+        if not q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3 > 1e-12:
             raise ModelError("p[3:7] (the quaternion q_nb) must be non-zero")
         return arr
 
@@ -597,7 +601,7 @@ class MultibodySystem:
         tau = self._zero_j if tau is None else self._vec(tau, self._nj, "tau")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
         out = self._call(_k.forward_dynamics_k, self._tree, p[3:7], p[7:], v, tau, ext)
-        if not np.isfinite(out[0]):
+        if not isfinite(out[0]):
             lam = np.linalg.eigvalsh(self.mass_matrix(p))[0]
             raise ModelError("mass matrix is not positive definite at this configuration "
                              f"(smallest eigenvalue {lam:.3e})")
@@ -640,7 +644,7 @@ class MultibodySystem:
         thdd = self._vec(theta_dd, self._nj, "theta_dd")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
         a, tau = self._call(_k.prescribed_dynamics_k, self._tree, p[3:7], p[7:], v, thdd, ext)
-        if not np.isfinite(a[0]):
+        if not isfinite(a[0]):
             raise ModelError("the fuselage composite inertia is not positive definite")
         return PrescribedResult(vdot_fuselage=a, joint_torques=tau)
 
@@ -693,6 +697,8 @@ class MultibodySystem:
         return self._hamel(p)
 
     def _hamel(self, p: np.ndarray) -> np.ndarray:
+        p = p.copy()
+        p[3:7] /= np.linalg.norm(p[3:7])  # evaluated on the unit sphere
         Phi = self._phi(p)
         n_p, n_v = self._np, self._nv
         dPhi = np.zeros((n_p, n_v, n_p))  # dPhi[:, k, i] = d(column k)/dp_i
@@ -794,12 +800,11 @@ class MultibodySystem:
         """
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
-        nv, nj = self._nv, self._nj
+        nv = self._nv
         dM = np.zeros((nv, nv, nv))  # dM[j] = derivative along X_j
         dM[6:] = self._dM(p[7:])
         C1 = 0.5 * (np.einsum("jrk,j->rk", dM, v) + np.einsum("krj,j->rk", dM, v)
                     - np.einsum("rjk,j->rk", dM, v))
         P = self._call(_k.mass_matrix_k, self._tree, p[7:]) @ v
         C2 = -np.einsum("kjr,k->rj", self._hamel(p), P)
-        del nj
         return C1 + C2
