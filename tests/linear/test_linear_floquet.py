@@ -218,3 +218,15 @@ def test_validation():
         floquet(A)  # a callable needs its period
     with pytest.raises(ModelError):
         floquet_multipliers(lambda t: np.ones((2, 3)), 1.0, 4)
+
+
+def test_expm_batch_matches_scipy():
+    from ornithopter.linear.floquet_analysis import expm_batch
+
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(30, 6, 6)) * np.logspace(-3, 1.5, 30)[:, None, None]
+    ref = np.stack([sla.expm(x) for x in X])
+    got = expm_batch(X)
+    rel = np.max(np.abs(got - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
+    assert np.all(rel < 1e-10)  # both carry rounding of order cond(exp) * eps
+    np.testing.assert_allclose(expm_batch(np.zeros((2, 2))), np.eye(2))

@@ -12,15 +12,17 @@ is solved two ways, which must agree:
 - ``method="riccati"``: backward iteration of the recursion over whole periods from
   P = Q until P_0 changes by less than ``tol`` (relative) over a period; it converges to
   the stabilising periodic solution under stabilisability and detectability;
-- ``method="lifted"``: for each phase s, the lifted system x_{p+1} = Φ_L x_p + Γ_L U_p
-  with the period cost x_pᵀQ_L x_p + 2x_pᵀS_L U_p + U_pᵀR_L U_p (Q_L = ΨᵀQΨ, S_L = ΨᵀQG,
-  R_L = GᵀQG + R, block-diagonal Q, R over the period) is solved by one DARE with cross
-  term (scipy); P_s is its solution and K_s the first block row of its gain
-  (principle of optimality).
+- ``method="lifted"``: the lifted system x_{p+1} = Φ_L x_p + Γ_L U_p from phase 0, with
+  the period cost x_pᵀQ_L x_p + 2x_pᵀS_L U_p + U_pᵀR_L U_p (Q_L = ΨᵀQΨ, S_L = ΨᵀQG,
+  R_L = GᵀQG + R, block-diagonal Q, R over the period), is solved by one DARE with cross
+  term (scipy): its solution is P_0, and the first block row of its gain is K_0
+  (principle of optimality; checked). P_{K−1} … P_1 then follow from one exact backward
+  sweep of the recursion from P_K = P_0.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -29,7 +31,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from ornithopter.control._weights import periodic_weight
-from ornithopter.errors import ConvergenceError, ModelError
+from ornithopter.errors import ConvergenceError, IllConditionedWarning, ModelError
 from ornithopter.linear.floquet_analysis import floquet
 from ornithopter.linear.lifting import PeriodicDiscreteSystem, _gains
 from ornithopter.linear.ltp import LTPModel
@@ -64,7 +66,7 @@ class PeriodicLQR:
     method : str
         "riccati" or "lifted".
     iterations : int
-        Periods of backward iteration ("riccati") or DAREs solved ("lifted").
+        Periods of backward iteration ("riccati"), or 1 (one lifted DARE).
     dt : float
         Sample time [s].
     state_names, input_names : tuple of str
@@ -195,26 +197,39 @@ def periodic_lqr(
             P[k] = Pk
             Pn = Pk
     elif method == "lifted":
-        for s in range(K):
-            L = plant.lifted(s)
-            idx = [(s + j) % K for j in range(K)]
-            Qbd = sla.block_diag(*[Qw[i] for i in idx])
-            Rbd = sla.block_diag(*[Rw[i] for i in idx])
-            QL = L.Psi.T @ Qbd @ L.Psi
-            SL = L.Psi.T @ Qbd @ L.G
-            RL = L.G.T @ Qbd @ L.G + Rbd
-            try:
-                Ps = sla.solve_discrete_are(L.Phi, L.Gamma, 0.5 * (QL + QL.T),
-                                            0.5 * (RL + RL.T), s=SL)
-            except (np.linalg.LinAlgError, ValueError) as exc:
-                raise ConvergenceError(
-                    f"lifted DARE at phase {s} failed (condition of R_L "
-                    f"{np.linalg.cond(RL):.3g}): {exc}"
-                ) from exc
-            KL = np.linalg.solve(RL + L.Gamma.T @ Ps @ L.Gamma, L.Gamma.T @ Ps @ L.Phi + SL.T)
-            P[s] = 0.5 * (Ps + Ps.T)
-            G[s] = KL[:m]
-        iterations = K
+        L = plant.lifted(0)
+        Qbd = sla.block_diag(*Qw)
+        Rbd = sla.block_diag(*Rw)
+        QL = L.Psi.T @ Qbd @ L.Psi
+        SL = L.Psi.T @ Qbd @ L.G
+        RL = L.G.T @ Qbd @ L.G + Rbd
+        try:
+            P0 = sla.solve_discrete_are(L.Phi, L.Gamma, 0.5 * (QL + QL.T), 0.5 * (RL + RL.T),
+                                        s=SL)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ConvergenceError(
+                f"lifted DARE failed (condition number of R_L {np.linalg.cond(RL):.3g}): {exc}"
+            ) from exc
+        P0 = 0.5 * (P0 + P0.T)
+        # P_1 … P_{K−1} and all gains: one exact backward sweep of the recursion from
+        # P_K = P_0 (no iteration: P_0 is already the periodic solution)
+        Pn = P0
+        for k in range(K - 1, -1, -1):
+            Pk, G[k] = _riccati_step(A[k], B[k], Qw[k], Rw[k], Pn)
+            P[k] = Pk
+            Pn = Pk
+        P[0] = P0
+        # the lifted gain's first block row is K_0 (principle of optimality): a cross-check
+        KL = np.linalg.solve(RL + L.Gamma.T @ P0 @ L.Gamma, L.Gamma.T @ P0 @ L.Phi + SL.T)
+        mismatch = float(np.max(np.abs(KL[:m] - G[0])) / max(np.max(np.abs(G[0])), 1e-300))
+        if mismatch > 1e-6:
+            warnings.warn(
+                f"lifted gain and Riccati sweep differ by {mismatch:.3g} (relative) at phase "
+                f"0; condition number of R_L {np.linalg.cond(RL):.3g}",
+                IllConditionedWarning,
+                stacklevel=2,
+            )
+        iterations = 1
     else:
         raise ModelError(f"method must be 'riccati' or 'lifted', got {method!r}")
     mu = _multipliers(A, B, G)

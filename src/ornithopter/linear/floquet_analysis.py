@@ -36,6 +36,7 @@ __all__ = [
     "FloquetLyapunov",
     "FloquetResult",
     "NeutralMultiplier",
+    "expm_batch",
     "floquet",
     "floquet_lyapunov",
     "floquet_multipliers",
@@ -74,6 +75,46 @@ def _sampler(
         return out
 
     return sample
+
+
+# Padé-13 coefficients and the 1-norm bound θ₁₃ of Higham, SIAM J. Matrix Anal. Appl. 26
+# (2005), "The scaling and squaring method for the matrix exponential revisited", Table 2.1
+_PADE13 = (
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+)
+_THETA13 = 5.371920351148152
+
+
+def expm_batch(X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Matrix exponentials of a stack (k, n, n) by scaling and squaring with the [13/13]
+    Padé approximant (Higham 2005, Algorithm 2.3 without the lower-degree shortcuts), each
+    matrix scaled by its own power of two. Vectorised with batched matmul: no per-matrix
+    Python loop, and no dependence on BLAS threading for small n.
+    """
+    X = np.asarray(X, dtype=float)
+    if X.ndim == 2:
+        return expm_batch(X[None])[0]
+    k, n, _ = X.shape
+    norm1 = np.abs(X).sum(axis=1).max(axis=1)  # induced 1-norm of each matrix
+    with np.errstate(divide="ignore"):
+        s = np.where(norm1 > _THETA13, np.ceil(np.log2(norm1 / _THETA13)), 0.0).astype(int)
+    A = X / (2.0 ** s)[:, None, None]
+    b = _PADE13
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2)
+             + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 \
+        + b[0] * eye
+    R = np.linalg.solve(V - U, V + U)
+    for j in range(int(s.max()) if k else 0):
+        sel = s > j
+        R[sel] = R[sel] @ R[sel]
+    return R
 
 
 def _check_steps(n_steps: int) -> int:
@@ -141,7 +182,7 @@ def propagators(
         C1 = com(a1, a2)
         C2 = -(1.0 / 60.0) * com(a1, 2.0 * a3 + C1)
         omega = a1 + a3 / 12.0 + (1.0 / 240.0) * com(-20.0 * a1 - a3 + C1, a2 + C2)
-    return sla.expm(omega)
+    return expm_batch(omega)
 
 
 def _chain(steps: NDArray[np.float64]) -> NDArray[np.float64]:

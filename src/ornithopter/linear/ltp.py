@@ -339,9 +339,12 @@ class LTPModel:
             w[0] = 1.0
             if n_t % 2 == 0:
                 w[-1] = 1.0  # the Nyquist term appears once: c_{N/2} cos(N/2 ω t)
-            ph = np.exp(1j * self.omega * np.outer(tt, k)) * w  # (len(t), n_k)
-            # for even n_t the Nyquist coefficient is real, so Re(c e^{iθ}) = c cos θ
-            out = np.einsum("tk,kij->tij", ph, c).real
+            arg = self.omega * np.outer(tt, k)  # (len(t), n_k)
+            # Re(Σ w_k c_k e^{iθ_k}) as two real matrix products (for even n_t the Nyquist
+            # coefficient is real, so its term is c cos θ)
+            flat = c.reshape(c.shape[0], -1)
+            out = (np.cos(arg) * w) @ flat.real - (np.sin(arg) * w) @ flat.imag
+            out = out.reshape(len(tt), *c.shape[1:])
         else:
             spl = self._splines.get(key)
             if spl is None:
