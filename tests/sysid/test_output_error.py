@@ -7,7 +7,13 @@ import pytest
 from scipy.signal import lfilter
 
 from ornithopter.errors import IdentificationError
-from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, lesq, output_error
+from ornithopter.sysid import (
+    LinearStateSpaceModel,
+    Manoeuvre,
+    NonlinearStateSpaceModel,
+    lesq,
+    output_error,
+)
 
 from .conftest import SP_TRUE, elevator_input, short_period_matrices, simulate_sp
 
@@ -210,3 +216,39 @@ def test_levenberg_fallback_from_an_unstable_start():
     np.testing.assert_allclose(far.theta, near.theta, rtol=1e-6)
     # the concentrated ML cost never increases over accepted iterates
     assert np.all(np.diff(far.cost_history) <= 1e-9 * np.abs(far.cost_history[:-1]))
+
+
+def test_nonlinear_adapter_linear_case_matches_exact_discretisation():
+    t, u, x = _record()
+
+    def f(tt, xx, uu, th):
+        A, B, _, _ = short_period_matrices(th)
+        return A @ xx + B @ uu
+
+    def h(tt, xx, uu, th):
+        return xx
+
+    nl = NonlinearStateSpaceModel(f, h, 2, 4, substeps=4)
+    y = nl.simulate(TRUE, Manoeuvre(t, u, x), np.zeros(2))
+    np.testing.assert_allclose(y, x, atol=1e-8 * np.max(np.abs(x)))
+
+
+def test_nonlinear_pendulum_identification():
+    # θ̈ = −ω0² sin θ − c θ̇ + b u ; outputs θ and θ̇
+    def f(tt, xx, uu, th):
+        w2, c, b = th
+        return np.array([xx[1], -w2 * np.sin(xx[0]) - c * xx[1] + b * uu[0]])
+
+    def h(tt, xx, uu, th):
+        return xx
+
+    t = np.arange(300) * 0.02
+    u = np.sign(np.sin(2 * np.pi * 0.4 * t))
+    truth = np.array([9.0, 0.4, 3.0])
+    nl = NonlinearStateSpaceModel(f, h, 2, 3, names=("w2", "c", "b"), substeps=2)
+    man0 = Manoeuvre(t, u, np.zeros((t.size, 2)), x0=np.array([0.8, 0.0]))
+    y = nl.simulate(truth, man0)
+    assert np.max(np.abs(y[:, 0])) > 0.5  # large angles: the sine matters
+    res = output_error(nl, Manoeuvre(t, u, y, x0=np.array([0.8, 0.0])), truth * 1.2)
+    np.testing.assert_allclose(res.theta, truth, rtol=1e-7)
+    assert res.names == ("w2", "c", "b")

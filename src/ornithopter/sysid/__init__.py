@@ -25,6 +25,7 @@ _EXPORTS: dict[str, str] = {
     "OutputErrorResult": "ornithopter.sysid.oem",
     "Manoeuvre": "ornithopter.sysid.oem",
     "LinearStateSpaceModel": "ornithopter.sysid.oem",
+    "NonlinearStateSpaceModel": "ornithopter.sysid.oem",
     "frequency": "ornithopter.sysid.frequency",
 }
 

@@ -42,6 +42,7 @@ from ornithopter.sysid._colour import auto_lag
 __all__ = [
     "LinearStateSpaceModel",
     "Manoeuvre",
+    "NonlinearStateSpaceModel",
     "OutputErrorResult",
     "output_error",
     "warm",
@@ -316,6 +317,71 @@ class LinearStateSpaceModel:
         phik = phik.reshape(u.shape[0], n, n, order="F")  # [k, :, i] = Φ^k e_i
         dx0 = np.einsum("yx,kxi->kyi", C, phik)
         return y, dy, dx0
+
+
+@dataclass(frozen=True)
+class NonlinearStateSpaceModel:
+    """Nonlinear model ẋ = f(t, x, u, θ), y = h(t, x, u, θ) for output error.
+
+    Integrated by the classical fourth-order Runge–Kutta method with ``substeps`` steps
+    per sample interval, the input held at its sample value over each interval (as the
+    linear adapter). Output sensitivities come from the estimator's central differences.
+
+    Attributes
+    ----------
+    dynamics : callable
+        f(t, x, u, params) -> ẋ (n_x,), the argument order of DESIGN.md.
+    output : callable
+        h(t, x, u, params) -> y (n_y,).
+    n_states : int
+        n_x.
+    n_params : int
+        n_p.
+    names : tuple of str, optional
+        Parameter names.
+    substeps : int
+        RK4 steps per sample interval.
+    """
+
+    dynamics: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+    output: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+    n_states: int
+    n_params: int
+    names: tuple[str, ...] | None = None
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ModelError(f"substeps must be a positive integer; got {self.substeps!r}")
+
+    def simulate(self, theta: np.ndarray, manoeuvre: Manoeuvre,
+                 x0: np.ndarray | None = None) -> np.ndarray:
+        """Outputs (N, n_y) for parameters θ on a manoeuvre."""
+        theta = np.asarray(theta, dtype=float)
+        if x0 is None:
+            x0 = manoeuvre.x0 if manoeuvre.x0 is not None else np.zeros(self.n_states)
+        x = np.asarray(x0, dtype=float).ravel().copy()
+        if x.size != self.n_states:
+            raise ModelError(f"x0 must have {self.n_states} entries; got {x.size}")
+        t, u = manoeuvre.t, manoeuvre.u
+        f = self.dynamics
+        ys = []
+        for k in range(t.size):
+            ys.append(np.asarray(self.output(t[k], x, u[k], theta), dtype=float).ravel())
+            if k == t.size - 1:
+                break
+            h = (t[k + 1] - t[k]) / self.substeps
+            tk = t[k]
+            for _ in range(self.substeps):
+                k1 = np.asarray(f(tk, x, u[k], theta), dtype=float)
+                k2 = np.asarray(f(tk + h / 2, x + h / 2 * k1, u[k], theta), dtype=float)
+                k3 = np.asarray(f(tk + h / 2, x + h / 2 * k2, u[k], theta), dtype=float)
+                k4 = np.asarray(f(tk + h, x + h * k3, u[k], theta), dtype=float)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                tk += h
+            if not np.all(np.isfinite(x)):
+                return np.full((t.size, ys[0].size), np.nan)
+        return np.array(ys)
 
 
 # ---------------------------------------------------------------------------------------
