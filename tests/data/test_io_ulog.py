@@ -128,8 +128,17 @@ def test_read_ulg_raw_topics_with_a_column_map(tmp_path):
     spec = {"time": {"column": "timestamp", "unit": "us", "zero": True},
             "channels": {"q": {"column": "sensor_combined.gyro_rad[1]", "unit": "rad/s"}}}
     log = orn.read_log(path, columns=spec)
-    assert log.t[0] == 0.0 and len(log) == 80  # every topic is stamped on the 200 Hz grid
-    assert np.nansum(np.isfinite(log["q"])) == 80
+    # only the topic the map uses is read: its 80 samples, no NaN rows of other topics
+    assert log.t[0] == 0.0 and len(log) == 80
+    assert np.isfinite(log["q"]).all()
+
+
+def test_px4_topics_match_the_shipped_map():
+    from ornithopter.data.io.columns import load_column_map
+    from ornithopter.data.io.ulog import PX4_TOPICS, topics_of
+
+    assert set(topics_of(load_column_map("px4").source_columns())) == set(PX4_TOPICS)
+    assert topics_of(["sensor_accel_1.x", "timestamp"]) == ["sensor_accel_1", "sensor_accel"]
 
 
 def test_truncated_ulg(tmp_path):

@@ -205,7 +205,14 @@ def read_log(
             from ornithopter.data.io.columns import load_column_map
 
             cmap = load_column_map(columns)
-            log = cmap.apply(read_table(p, format=fmt, time=cmap.time.column))
+            if fmt == "ulog" and not cmap.keep_unmapped:
+                # read only the topics the map uses ("topic.field", "topic_k.field")
+                from ornithopter.data.io.ulog import read_ulog, topics_of
+
+                raw = read_ulog(p, topics=topics_of(cmap.source_columns()))
+            else:
+                raw = read_table(p, format=fmt, time=cmap.time.column)
+            log = cmap.apply(raw)
         else:
             log = _identity(read_table(p, format=fmt))
     if validate:

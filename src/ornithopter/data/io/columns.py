@@ -409,6 +409,15 @@ class ColumnMap:
         return cls(mapname, time, tuple(scalars), tuple(vectors), attitude, missing, keep,
                    description)
 
+    def source_columns(self) -> tuple[str, ...]:
+        """Every source column the map reads (time first)."""
+        cols = [self.time.column, *(s.column for s in self.scalars)]
+        for v in self.vectors:
+            cols.extend(v.columns)
+        if self.attitude is not None:
+            cols.extend(self.attitude.columns)
+        return tuple(dict.fromkeys(cols))
+
     # ---- application --------------------------------------------------------------
     def apply(self, raw: RawTable) -> FlightLog:
         """Map a raw table to a :class:`FlightLog` (units to SI, frames to FRD/NED).

@@ -29,7 +29,7 @@ from ornithopter.data.io._raw import RawTable
 from ornithopter.errors import LogError
 from ornithopter.log import FlightLog
 
-__all__ = ["PX4_TOPICS", "read_ulog", "read_ulog_log"]
+__all__ = ["PX4_TOPICS", "read_ulog", "read_ulog_log", "topics_of"]
 
 #: Topics read by :func:`read_ulog_log` (those the shipped px4.toml map uses).
 PX4_TOPICS = (
@@ -41,6 +41,24 @@ PX4_TOPICS = (
     "airspeed_validated",
     "actuator_outputs",
 )
+
+
+def topics_of(columns: Iterable[str]) -> list[str]:
+    """The ULog topics behind raw column names ``topic.field`` / ``topic_k.field``.
+
+    A name ending in ``_<digits>`` may be instance k of a multi-instance topic, so both it
+    and its base name are listed (pyulog's filter ignores names that are not in the file).
+    """
+    out: dict[str, None] = {}
+    for col in columns:
+        if "." not in col:
+            continue
+        topic = col.split(".", 1)[0]
+        out[topic] = None
+        base, _, k = topic.rpartition("_")
+        if base and k.isdigit():
+            out[base] = None
+    return list(out)
 
 
 def read_ulog(path: str | Path, *, topics: Iterable[str] | None = None) -> RawTable:
