@@ -122,15 +122,15 @@ def test_read_ulg_maps_px4_topics(tmp_path):
 
 
 def test_read_ulg_raw_topics_with_a_column_map(tmp_path):
-    path, _ = _flight(tmp_path)
+    path, tr = _flight(tmp_path)
     raw = read_ulog(path, topics=["sensor_combined"])
     assert set(raw.columns) >= {"timestamp", "sensor_combined.gyro_rad[0]"}
     spec = {"time": {"column": "timestamp", "unit": "us", "zero": True},
-            "channels": {"q": {"column": "sensor_combined.gyro_rad[1]", "unit": "rad/s"}}}
+            "channels": {"u": {"column": "vehicle_local_position.vx", "unit": "m/s"}}}
     log = orn.read_log(path, columns=spec)
-    # only the topic the map uses is read: its 80 samples, no NaN rows of other topics
-    assert log.t[0] == 0.0 and len(log) == 80
-    assert np.isfinite(log["q"]).all()
+    # only the topic the map uses is read: its 8 samples at 20 Hz, not the 80-row union
+    assert log.t[0] == 0.0 and len(log) == 8
+    assert np.array_equal(log["u"], tr["pos"][:, 3].astype(float))
 
 
 def test_px4_topics_match_the_shipped_map():
