@@ -174,3 +174,19 @@ def test_monte_carlo_bounds(sp_record, phi):
     if phi > 0:
         # the white-residual bound is far too optimistic for coloured residuals
         assert np.all(spread / fit.std_err.mean(axis=1) > 1.5)
+
+
+@pytest.mark.parametrize(("n", "lags"), [(40, 31), (200, 25)])
+def test_projection_bias_matrix_equals_dense_traces(n, lags):
+    from ornithopter.sysid._colour import projection_bias_matrix
+
+    rng = np.random.default_rng(n)
+    X = np.column_stack([np.ones(n), np.sin(np.arange(n) / 3.0), rng.standard_normal(n)])
+    P = np.eye(n) - X @ np.linalg.pinv(X)
+    dense = np.zeros((lags, lags))
+    for m in range(lags):
+        e = np.zeros(n)
+        e[m] = 1.0
+        Pm = P @ toeplitz(e) @ P
+        dense[:, m] = [np.trace(Pm, offset=k) / n for k in range(lags)]
+    np.testing.assert_allclose(projection_bias_matrix(X, lags), dense, atol=1e-14)

@@ -149,25 +149,22 @@ def coloured_middle(
     return 0.5 * (m + np.swapaxes(m, 0, 1))
 
 
-def _xcorr_all(a: np.ndarray, b: np.ndarray, n_lags: int) -> np.ndarray:
-    """c[k] = Σ_i a[i+k]·b[i] (summed over columns) for k = 0 .. n_lags-1."""
-    n = a.shape[0]
-    nfft = _next_fast(2 * n)
-    fa = np.fft.rfft(a, n=nfft, axis=0)
-    fb = np.fft.rfft(b, n=nfft, axis=0)
-    c = np.fft.irfft(np.sum(fa * np.conj(fb), axis=1), n=nfft)
-    return c[:n_lags]
-
-
 def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
     """Expected sample autocovariance of least-squares residuals, as a linear map.
 
-    For residuals v = P e with P = I − X(XᵀX)⁻¹Xᵀ and noise autocovariance r(m) that
-    vanishes beyond lag L = n_lags − 1, E[R̂(k)] = Σ_m A_km r(m) with
-    A_km = (1/N) tr(S_k P B_m P) (S_k the k-th shift, B_m the symmetric Toeplitz basis).
-    Solving A r = R̂ removes the bias the projection puts into the sample autocovariance
-    (and the (N−k)/N taper of the biased estimator). Computed through the thin QR factor
-    of X with FFT cross-correlations, O(L·n_p·N log N).
+    For residuals v = P e with P = I − QQᵀ (Q the thin QR factor of the regressors) and a
+    noise autocovariance r(m) that vanishes beyond lag L = n_lags − 1,
+    E[R̂(k)] = Σ_m A_km r(m), A_km = (1/N) tr(S_k P B_m P), where (S_k v)_i = v_{i+k} and
+    B_0 = I, B_m = S_m + S_mᵀ. Solving A r = R̂ removes the bias the projection puts into
+    the sample autocovariance (and the (N−k)/N taper of the biased estimator).
+
+    Expanding P, every term is a lagged product of the columns of Q:
+    with H_l = Σ_i Q_iᵀ Q_{i+l} (p×p) and P(l) = tr H_l,
+    N A_k0 = N δ_k0 − P(k) and, for m > 0,
+    N A_km = (N − m) δ_km − 2 P(k+m) − [P(l) − head] − [P(l) − tail] + tr((H_m + H_mᵀ) H_k),
+    l = |k − m|, where head sums Q_{j+l}·Q_j over the first min(k, m) rows and tail the
+    last (k ≥ m: m, else k) terms of P(l) (the rows the shifts push out). Cost: one FFT
+    cross-correlation of Q plus O(L² p²).
 
     Parameters
     ----------
@@ -182,23 +179,39 @@ def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
     """
     n = x.shape[0]
     q, _ = np.linalg.qr(x)
-    a = np.zeros((n_lags, n_lags))
-    for m in range(n_lags):
-        # W = B_m Q  (B_0 = I, B_m = S_m + S_mᵀ: shifts up and down by m)
-        if m == 0:
-            w = q.copy()
-        else:
-            w = np.zeros_like(q)
-            w[:-m] += q[m:]
-            w[m:] += q[:-m]
-        g = q.T @ w  # Qᵀ B_m Q
-        col = np.zeros(n_lags)
-        col[m] = float(n - m) if m > 0 else float(n)
-        col -= _xcorr_all(q, w, n_lags)  # d_k(Q Wᵀ) = Σ_i Q[i+k]·W[i]
-        col -= _xcorr_all(w, q, n_lags)  # d_k(W Qᵀ) = Σ_i W[i+k]·Q[i]
-        qg = q @ g
-        col += _xcorr_all(q, qg, n_lags)  # d_k(Q G Qᵀ) = Σ_i Q[i+k]·(Q G)[i]
-        a[:, m] = col
+    L = int(n_lags) - 1
+    nl2 = min(2 * L, n - 1) + 1
+    nfft = _next_fast(2 * n)
+    fq = np.fft.rfft(q, n=nfft, axis=0)
+    # H[l, a, b] = Σ_i q[i, a] q[i + l, b]
+    H = np.fft.irfft(np.conj(fq)[:, :, None] * fq[:, None, :], n=nfft, axis=0)[:nl2]
+    P = np.zeros(2 * L + 1)
+    P[:nl2] = np.trace(H, axis1=1, axis2=2)
+    lags = np.arange(L + 1)
+    k = lags[:, None]
+    m = lags[None, :]
+    lag = np.abs(k - m)
+    # head[a, l] = Σ_{j<a} q[j + l]·q[j]
+    rows = min(L, n)
+    prod_h = np.zeros((L + 1, L + 1))
+    for ll in range(L + 1):
+        cnt = max(0, min(rows, n - ll))
+        prod_h[1 : cnt + 1, ll] = np.cumsum(np.sum(q[ll : ll + cnt] * q[:cnt], axis=1))
+    head = prod_h[np.minimum(k, m), lag]
+    # tail[l, c] = Σ_{r<c} q[N-1-l-r]·q[N-1-r]
+    prod_t = np.zeros((L + 1, L + 1))
+    for ll in range(L + 1):
+        cnt = max(0, min(rows, n - ll))
+        idx = np.arange(cnt)
+        prod_t[ll, 1 : cnt + 1] = np.cumsum(np.sum(q[n - 1 - ll - idx] * q[n - 1 - idx],
+                                                   axis=1))
+    tail = prod_t[lag, np.where(k >= m, m, k)]
+    Hk = H[: L + 1]
+    t4 = np.einsum("mab,kba->km", Hk, Hk) + np.einsum("mba,kba->km", Hk, Hk)
+    a = -2 * P[k + m] - (P[lag] - head) - (P[lag] - tail) + t4
+    a = a + np.where((k == m) & (m > 0), n - m, 0.0)
+    a[:, 0] = -P[lags]
+    a[0, 0] += n
     return a / n
 
 
