@@ -230,3 +230,25 @@ def test_expm_batch_matches_scipy():
     rel = np.max(np.abs(got - ref), axis=(1, 2)) / np.max(np.abs(ref), axis=(1, 2))
     assert np.all(rel < 1e-10)  # both carry rounding of order cond(exp) * eps
     np.testing.assert_allclose(expm_batch(np.zeros((2, 2))), np.eye(2))
+
+
+def test_exponents_approach_averaged_eigenvalues_for_fast_periods():
+    """Averaging: for A(t) = A0 + A1 cos(w t) the exponents tend to eig(A0) as w grows (the
+    i w ambiguity removed by the principal-branch pairing)."""
+    rng = np.random.default_rng(12)
+    A0 = rng.normal(size=(3, 3)) - np.eye(3)
+    A1 = 2.0 * rng.normal(size=(3, 3))
+    gaps = []
+    for w in (20.0, 80.0, 320.0):
+        T = 2 * np.pi / w
+        ltp = LTPModel.from_functions(lambda t, w=w: A0 + A1 * np.cos(w * t),
+                                      lambda t: np.zeros((3, 1)), T, 16)
+        res = floquet(ltp, n_steps=200, method="magnus6")
+        cmp = res.compare_with_averaged(ltp.averaged())
+        np.testing.assert_allclose(np.sort_complex(cmp.averaged_raw),
+                                   np.sort_complex(np.linalg.eigvals(A0)), atol=1e-12)
+        gaps.append(cmp.max_difference)
+    assert gaps[0] > gaps[1] > gaps[2]
+    # w grows 4x per step: the gap must fall at least like 1/w (for a single cosine the
+    # O(1/w) term cancels, [A1, A1] = 0, and it falls like 1/w^2: ratio ~16)
+    assert gaps[0] / gaps[1] > 3.5 and gaps[1] / gaps[2] > 3.5

@@ -106,8 +106,21 @@ def lq_cost(lti: LinearModel, K: ArrayLike, Q: ArrayLike, R: ArrayLike) -> NDArr
     """Cost matrix P of u = −K x: ∫ (xᵀQx + uᵀRu) dt (or the discrete sum) = x₀ᵀ P x₀.
 
     From the Lyapunov equation A_clᵀP + PA_cl + Q + KᵀRK = 0 (continuous) or
-    A_clᵀPA_cl − P + Q + KᵀRK = 0 (discrete), A_cl = A − BK. All +inf when the closed loop
-    is unstable.
+    A_clᵀPA_cl − P + Q + KᵀRK = 0 (discrete), A_cl = A − BK (Anderson & Moore 1990, §3.3).
+
+    Parameters
+    ----------
+    lti : LinearModel
+        Continuous or discrete plant.
+    K : array_like or LQRResult
+        Gain (m, n).
+    Q, R : array_like
+        Weights (PSD).
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        All +inf when the closed loop is unstable.
     """
     if not isinstance(lti, LinearModel):
         raise ModelError(f"expected a LinearModel, got {type(lti).__name__}")

@@ -136,6 +136,21 @@ def lqr(
 def dlqr(
     lti: LinearModel, Q: ArrayLike, R: ArrayLike, *, N: ArrayLike | None = None
 ) -> LQRResult:
-    """Discrete-time LQR (python-control ``dlqr``) on a discrete LTI model (``dt`` set);
-    weights as in :func:`lqr`, per sample."""
+    """Discrete-time LQR (python-control ``dlqr``) on a discrete LTI model.
+
+    Parameters
+    ----------
+    lti : LinearModel
+        Discrete model (``dt`` set).
+    Q : array_like
+        State weight per sample (n, n), (n,) or scalar; PSD.
+    R : array_like
+        Input weight per sample (m, m), (m,) or scalar; PD.
+    N : array_like, optional
+        Cross weight (n, m).
+
+    Returns
+    -------
+    LQRResult
+    """
     return _design(lti, Q, R, N, discrete=True)

@@ -105,7 +105,22 @@ def _riccati_step(A, B, Q, R, Pn):
 def periodic_riccati_residual(
     plant: PeriodicDiscreteSystem, P: ArrayLike, Q: ArrayLike, R: ArrayLike
 ) -> float:
-    """max_k ‖P_k − Ric_k(P_{k+1})‖_F / ‖P_k‖_F for a candidate periodic solution P (K, n, n)."""
+    """Relative residual of a candidate periodic Riccati solution.
+
+    Parameters
+    ----------
+    plant : PeriodicDiscreteSystem
+        K-periodic plant.
+    P : array_like, shape (K, n, n)
+        Candidate solution.
+    Q, R : array_like
+        Weights (as in :func:`periodic_lqr`).
+
+    Returns
+    -------
+    float
+        max_k ‖P_k − Ric_k(P_{k+1})‖_F / ‖P_k‖_F.
+    """
     plant = _check_plant(plant)
     K, n, m = plant.n_samples, plant.n_states, plant.n_inputs
     Qw = periodic_weight(Q, K, n, "Q", definite=False)
@@ -301,7 +316,17 @@ def periodic_lq_cost(
     """Cost matrices of periodic state feedback: Σ_k (x_kᵀQ_kx_k + u_kᵀR_ku_k) = x_sᵀ P_s x_s.
 
     Solved from the periodic Lyapunov equation P_k = Q_k + K_kᵀR_kK_k + A_clᵀP_{k+1}A_cl
-    through its lifting: P_0 = dlyap(Φ_clᵀ, Σ_j Ψ_jᵀ W_j Ψ_j), then backwards.
+    through its lifting: P_0 = dlyap(Φ_clᵀ, Σ_j Ψ_jᵀ W_j Ψ_j), then backwards
+    (Bittanti & Colaneri 2009, periodic Lyapunov equation).
+
+    Parameters
+    ----------
+    plant : PeriodicDiscreteSystem
+        K-periodic plant.
+    gains : array_like
+        (K, m, n) or (m, n), feedback u_k = −K_k x_k.
+    Q, R : array_like
+        Per-sample weights (PSD), (n, n) / (K, n, n) and (m, m) / (K, m, m).
 
     Returns
     -------

@@ -255,9 +255,25 @@ def observability(
     gramian_horizon: float | int | None = None,
     with_gramian: bool = True,
 ) -> RankResult:
-    """Observability of an LTI model (the dual test on (Aᵀ, Cᵀ)); the directions are the
-    unobservable ones (null space of the observability matrix). Parameters as in
-    :func:`controllability`."""
+    """Observability of an LTI model (the dual test on (Aᵀ, Cᵀ)).
+
+    Parameters
+    ----------
+    lti : LinearModel
+        Continuous or discrete.
+    tol : float, optional
+        Singular-value threshold of the rank (default max(shape) · eps · σ_max).
+    gramian_horizon : float or int, optional
+        Horizon of the observability Gramian (:func:`gramian`); default as in
+        :func:`controllability`.
+    with_gramian : bool
+        Compute the Gramian.
+
+    Returns
+    -------
+    RankResult
+        Its directions are the unobservable ones (null space of the observability matrix).
+    """
     lti = _check_lti(lti)
     W = _auto_gramian(lti, "observability", gramian_horizon) if with_gramian else None
     return _rank_test(lti.A.T, lti.C.T, lti.state_names, "observability", tol, W)
@@ -323,8 +339,23 @@ def periodic_observability(
     with_gramian: bool = True,
 ) -> RankResult:
     """Observability of a periodic system through its lifting: the pair (Φ_L, C_L) with
-    C_L = [C_0 Ψ_0; …; C_{K−1} Ψ_{K−1}] (outputs at the sub-interval starts). Parameters
-    as in :func:`periodic_controllability`."""
+    C_L = [C_0 Ψ_0; …; C_{K−1} Ψ_{K−1}] (outputs at the sub-interval starts).
+
+    Parameters
+    ----------
+    plant : LTPModel or PeriodicDiscreteSystem
+        An LTP model is discretised with ``n_samples`` (default 16) sub-intervals.
+    n_samples : int, optional
+        Sub-intervals per period for an LTP model.
+    tol : float, optional
+        Rank threshold (:func:`observability`).
+    with_gramian : bool
+        Compute the lifted observability Gramian.
+
+    Returns
+    -------
+    RankResult
+    """
     dsys = _lifted_pair(plant, n_samples)
     L = dsys.lifted()
     K, n = dsys.n_samples, dsys.n_states

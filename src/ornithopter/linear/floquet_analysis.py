@@ -33,9 +33,11 @@ from numpy.typing import ArrayLike, NDArray
 from ornithopter.errors import ModelError, OrnithopterWarning
 
 __all__ = [
+    "ExponentComparison",
     "FloquetLyapunov",
     "FloquetResult",
     "NeutralMultiplier",
+    "compare_with_averaged",
     "expm_batch",
     "floquet",
     "floquet_lyapunov",
@@ -92,6 +94,16 @@ def expm_batch(X: NDArray[np.float64]) -> NDArray[np.float64]:
     Padé approximant (Higham 2005, Algorithm 2.3 without the lower-degree shortcuts), each
     matrix scaled by its own power of two. Vectorised with batched matmul: no per-matrix
     Python loop, and no dependence on BLAS threading for small n.
+
+    Parameters
+    ----------
+    X : ndarray, shape (k, n, n) or (n, n)
+        Real matrices.
+
+    Returns
+    -------
+    ndarray
+        e^X, same shape.
     """
     X = np.asarray(X, dtype=float)
     if X.ndim == 2:
@@ -205,7 +217,20 @@ def transition_matrix(
     vectorized: bool = False,
 ) -> NDArray[np.float64]:
     """The state-transition matrix Φ(t1, t0) of ẋ = A(t) x (product of sub-interval
-    propagators; arguments as in :func:`propagators`).
+    propagators, :func:`propagators`).
+
+    Parameters
+    ----------
+    A_of_t : callable or LTPModel
+        ``A_of_t(t) -> (n, n)``.
+    t0, t1 : float
+        Interval [s].
+    n_steps : int
+        Equal sub-intervals.
+    method : {"magnus2", "magnus4", "magnus6"}
+        Magnus integrator.
+    vectorized : bool
+        Whether ``A_of_t`` accepts an array of times.
 
     Returns
     -------
@@ -372,6 +397,11 @@ class FloquetResult:
     spectral_radius: float
     state_names: tuple[str, ...]
     method: str
+
+    def compare_with_averaged(self, lti: Any) -> ExponentComparison:
+        """Pair the exponents with an averaged model's eigenvalues
+        (:func:`compare_with_averaged`)."""
+        return compare_with_averaged(self, lti)
 
     def lyapunov(self, *, real: bool = True) -> FloquetLyapunov:
         """The Floquet–Lyapunov factorisation Φ(t) = P(t) e^{R t} (:func:`floquet_lyapunov`)."""
@@ -582,3 +612,75 @@ def floquet_lyapunov(result: FloquetResult, *, real: bool = True) -> FloquetLyap
     R.setflags(write=False)
     times2.setflags(write=False)
     return FloquetLyapunov(R=R, factor_period=TP, times=times2, P=P, real=is_real)
+
+
+@dataclass(frozen=True, eq=False)
+class ExponentComparison:
+    """Floquet exponents paired with the averaged model's eigenvalues (principal branch).
+
+    Attributes
+    ----------
+    exponents : ndarray of complex, shape (n,)
+        Floquet exponents ln(μ)/T [1/s], Im in (−π/T, π/T].
+    averaged : ndarray of complex, shape (n,)
+        The averaged-model eigenvalue paired with each, shifted by a multiple of i 2π/T
+        onto the same strip [1/s].
+    averaged_raw : ndarray of complex, shape (n,)
+        The same eigenvalues before the shift [1/s].
+    difference : ndarray of complex, shape (n,)
+        exponents − averaged [1/s].
+    max_difference : float
+        max |difference| [1/s].
+    """
+
+    exponents: NDArray[np.complex128]
+    averaged: NDArray[np.complex128]
+    averaged_raw: NDArray[np.complex128]
+    difference: NDArray[np.complex128]
+    max_difference: float
+
+
+def compare_with_averaged(result: FloquetResult, lti: Any) -> ExponentComparison:
+    """Pair the Floquet exponents with the eigenvalues of the averaged model.
+
+    Both are put on the principal strip Im ∈ (−π/T, π/T] (exponents are defined modulo
+    i 2π/T, SPEC §7) and paired by minimum total distance (Hungarian assignment). By
+    first-order averaging (Bogoliubov & Mitropolsky; Sanders, Verhulst & Murdock,
+    *Averaging Methods in Nonlinear Dynamical Systems*, 2007, ch. 2) the difference
+    vanishes as the period shrinks for a fixed shape of A(t) (at least as O(T)); for the
+    slow, strongly forced flapping vehicle it need not be small, which is the point of
+    comparing.
+
+    Parameters
+    ----------
+    result : FloquetResult
+    lti : LinearModel
+        The averaged model (``ltp.averaged()``), continuous, same state dimension.
+
+    Returns
+    -------
+    ExponentComparison
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    A = np.asarray(getattr(lti, "A", None))
+    n = result.monodromy.shape[0]
+    if A.shape != (n, n) or getattr(lti, "dt", None) is not None:
+        raise ModelError(f"lti must be a continuous LinearModel with {n} states")
+    T = result.period
+    w = 2 * np.pi / T
+    raw = np.linalg.eigvals(A).astype(complex)
+    wrapped = raw - 1j * w * np.ceil(raw.imag / w - 0.5)
+    ex = np.asarray(result.exponents)
+    cost = np.abs(ex[:, None] - wrapped[None, :])
+    cost = np.where(np.isfinite(cost), cost, 1e300)
+    rows, cols = linear_sum_assignment(cost)
+    order = cols[np.argsort(rows)]
+    diff = ex - wrapped[order]
+    return ExponentComparison(
+        exponents=ex,
+        averaged=wrapped[order],
+        averaged_raw=raw[order],
+        difference=diff,
+        max_difference=float(np.max(np.abs(diff))) if n else 0.0,
+    )
