@@ -42,8 +42,13 @@ from numba import njit
 from ornithopter.aero._params import ParamReader
 from ornithopter.aero.regression import OUTPUTS, REGRESSORS, parse_terms, regression_loads_k
 from ornithopter.aero.sections import N_SECTION, helmbold_slope
-from ornithopter.aero.strip import N_STRIP, strip_added_mass_k, strip_loads_k
-from ornithopter.aero.tail import N_PLATE, plate_loads_k
+from ornithopter.aero.strip import (
+    N_STRIP,
+    strip_added_mass_k,
+    strip_loads_k,
+    strip_wrenches_add_k,
+)
+from ornithopter.aero.tail import N_PLATE, plate_loads_k, plate_wrenches_add_k
 from ornithopter.errors import ModelError, VehicleError
 from ornithopter.vehicle.model import Surface, Vehicle
 
@@ -124,21 +129,10 @@ def aero_wrenches_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray, r
     """
     n_b = body_vel.shape[0]
     out = np.zeros((n_b, 6))
-    s = strip_loads_k(tab.s_body, tab.s_tab, body_vel, wind_b, rho, phase)
-    for k in range(s.shape[0]):
-        b = tab.s_body[k]
-        rx, ry, rz = tab.s_tab[k, 0], tab.s_tab[k, 1], tab.s_tab[k, 2]
-        fx, fy, fz = s[k, 0], s[k, 1], s[k, 2]
-        out[b, 0] += fx
-        out[b, 1] += fy
-        out[b, 2] += fz
-        out[b, 3] += s[k, 3] + ry * fz - rz * fy
-        out[b, 4] += s[k, 4] + rz * fx - rx * fz
-        out[b, 5] += s[k, 5] + rx * fy - ry * fx
-    p = plate_loads_k(tab.p_body, tab.p_tab, body_vel, wind_b, rho)
-    for k in range(p.shape[0]):
-        for i in range(6):
-            out[tab.p_body[k], i] += p[k, i]
+    strip_wrenches_add_k(tab.s_body, tab.s_tab, body_vel, wind_b, rho, phase, out)
+    plate_wrenches_add_k(tab.p_body, tab.p_tab, body_vel, wind_b, rho, out)
+    if tab.r_geo.shape[0] == 0:
+        return out
     r = regression_loads_k(tab.r_body, tab.r_geo, tab.r_exp, tab.r_coef, tab.r_nterm,
                            body_vel, wind_b, rho, wing_angle, wing_rate)
     for k in range(r.shape[0]):
@@ -328,6 +322,9 @@ def _strip_rows(rd: ParamReader) -> np.ndarray:
         row[18], row[19], row[20] = c, span / n, eta
         row[21], row[22], row[23], row[24] = tw_mean, tw_amp, tw_phase, float(added)
         row[25:25 + N_SECTION] = section
+        row[33], row[34] = math.cos(section[1]), math.sin(section[1])
+        row[35], row[36] = math.sin(a_stall - width), math.sin(a_stall + width)
+        row[37], row[38] = tw_amp * math.cos(tw_phase), tw_amp * math.sin(tw_phase)
     return rows
 
 

@@ -46,11 +46,42 @@ __all__ = [
     "helmbold_slope",
     "section_coefficients",
     "section_coefficients_k",
+    "section_sincos_k",
 ]
 
 #: number of section parameters packed per strip: (a, alpha_0, C_D0, C_D90, alpha_s,
 #: d_alpha, C_m0, k)
 N_SECTION = 8
+
+
+@njit(cache=True, inline="always")
+def section_sincos_k(sa: float, ca: float, a: float, cos_a0: float, sin_a0: float,
+                     cd0: float, cd90: float, s_lo: float, s_hi: float, cm0: float,
+                     k: float) -> tuple[float, float, float]:
+    """Compiled section coefficients from ``sin(alpha)``, ``cos(alpha)`` (no trig calls).
+
+    ``s_lo = sin(alpha_s - d)``, ``s_hi = sin(alpha_s + d)``, ``cos_a0``/``sin_a0`` of the
+    zero-lift angle; the other arguments as in :func:`section_coefficients_k`.
+    Returns (C_L, C_D, C_m about the quarter chord).
+    """
+    x = (abs(sa) - s_lo) / (s_hi - s_lo)
+    if x <= 0.0:
+        sigma = 0.0
+    elif x >= 1.0:
+        sigma = 1.0
+    else:
+        sigma = x * x * (3.0 - 2.0 * x)
+    s1 = sa * cos_a0 - ca * sin_a0  # sin(alpha - alpha_0)
+    c1 = ca * cos_a0 + sa * sin_a0
+    cla = a * s1 * c1  # (a / 2) sin 2(alpha - alpha_0)
+    cda = cd0 + k * cla * cla
+    clf = cd90 * sa * ca  # (C_D90 / 2) sin 2 alpha
+    cdf = cd0 + cd90 * sa * sa
+    cl = (1.0 - sigma) * cla + sigma * clf
+    cd = (1.0 - sigma) * cda + sigma * cdf
+    cn = cl * ca + cd * sa
+    cm = (1.0 - sigma) * cm0 - cn * 0.25 * (1.0 - ca)
+    return cl, cd, cm
 
 
 @njit(cache=True)
@@ -60,29 +91,9 @@ def section_coefficients_k(alpha: float, par: np.ndarray) -> tuple[float, float,
     ``par`` = (a [1/rad], alpha_0 [rad], C_D0, C_D90, alpha_s [rad], d [rad], C_m0, k), with
     0 < d < alpha_s and alpha_s + d < pi / 2.
     """
-    a, a0, cd0, cd90, a_s, da, cm0, k = (par[0], par[1], par[2], par[3], par[4], par[5],
-                                         par[6], par[7])
-    s = math.sin(alpha)
-    s2 = s * s
-    lo = math.sin(a_s - da)
-    hi = math.sin(a_s + da)
-    x = (abs(s) - lo) / (hi - lo)
-    if x <= 0.0:
-        sigma = 0.0
-    elif x >= 1.0:
-        sigma = 1.0
-    else:
-        sigma = x * x * (3.0 - 2.0 * x)
-    cla = 0.5 * a * math.sin(2.0 * (alpha - a0))
-    cda = cd0 + k * cla * cla
-    clf = 0.5 * cd90 * math.sin(2.0 * alpha)
-    cdf = cd0 + cd90 * s2
-    cl = (1.0 - sigma) * cla + sigma * clf
-    cd = (1.0 - sigma) * cda + sigma * cdf
-    c = math.cos(alpha)
-    cn = cl * c + cd * s
-    cm = (1.0 - sigma) * cm0 - cn * 0.25 * (1.0 - c)
-    return cl, cd, cm
+    return section_sincos_k(math.sin(alpha), math.cos(alpha), par[0], math.cos(par[1]),
+                            math.sin(par[1]), par[2], par[3], math.sin(par[4] - par[5]),
+                            math.sin(par[4] + par[5]), par[6], par[7])
 
 
 @dataclass(frozen=True)

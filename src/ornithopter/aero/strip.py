@@ -47,7 +47,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ornithopter.aero.sections import N_SECTION, section_coefficients_k
+from ornithopter.aero.sections import N_SECTION, section_sincos_k
 
 __all__ = [
     "N_STRIP",
@@ -55,6 +55,7 @@ __all__ = [
     "added_mass_terms_k",
     "strip_added_mass_k",
     "strip_loads_k",
+    "strip_wrenches_add_k",
 ]
 
 #: column layout of the packed strip table (one row per strip)
@@ -72,9 +73,53 @@ STRIP_COLS = {
     "twist_amplitude": 22,  # [rad] at the tip
     "twist_phase": 23,  # [rad]
     "added_mass": 24,  # 1.0 when the strip has added mass
-    "section": slice(25, 25 + N_SECTION),
+    "section": slice(25, 25 + N_SECTION),  # (a, alpha_0, C_D0, C_D90, alpha_s, d, C_m0, k)
+    "cos_alpha_zero": 33,  # precomputed for the kernel
+    "sin_alpha_zero": 34,
+    "sin_lo": 35,  # sin(alpha_s - d)
+    "sin_hi": 36,  # sin(alpha_s + d)
+    "twist_cos": 37,  # twist_amplitude cos(twist_phase)
+    "twist_sin": 38,  # twist_amplitude sin(twist_phase)
 }
-N_STRIP = 25 + N_SECTION
+N_STRIP = 39
+
+
+@njit(cache=True, inline="always")
+def _strip_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho, cph, sph):
+    """Force, section moment, sin/cos(alpha) and speed of strip ``k`` (see module notes)."""
+    rx, ry, rz = tab[k, 0], tab[k, 1], tab[k, 2]
+    vx = vox + wy * rz - wz * ry - gx
+    vy = voy + wz * rx - wx * rz - gy
+    vz = voz + wx * ry - wy * rx - gz
+    # air velocity u = -v; only its chordwise-plane part (e_c, e_n) matters
+    uc = -(vx * tab[k, 3] + vy * tab[k, 4] + vz * tab[k, 5])
+    un = -(vx * tab[k, 6] + vy * tab[k, 7] + vz * tab[k, 8])
+    v2 = uc * uc + un * un
+    if v2 < 1e-24:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0
+    speed = math.sqrt(v2)
+    sg = un / speed
+    cg = uc / speed
+    twist = tab[k, 20] * (tab[k, 21] + tab[k, 37] * cph + tab[k, 38] * sph)
+    if twist != 0.0:
+        st = math.sin(twist)
+        ct = math.cos(twist)
+        sa = sg * ct + cg * st
+        ca = cg * ct - sg * st
+    else:
+        sa = sg
+        ca = cg
+    cl, cd, cm = section_sincos_k(sa, ca, tab[k, 25], tab[k, 33], tab[k, 34], tab[k, 27],
+                                  tab[k, 28],
+                                  tab[k, 35], tab[k, 36], tab[k, 31], tab[k, 32])
+    qa = 0.5 * rho * v2 * tab[k, 18] * tab[k, 19]
+    kc = qa * (-cl * sg + cd * cg)  # along e_c: lift -sin(ag) e_c, drag along u
+    kn = qa * (cl * cg + cd * sg)  # along e_n
+    km = qa * tab[k, 18] * cm
+    fx = kc * tab[k, 3] + kn * tab[k, 6]
+    fy = kc * tab[k, 4] + kn * tab[k, 7]
+    fz = kc * tab[k, 5] + kn * tab[k, 8]
+    return fx, fy, fz, km * tab[k, 12], km * tab[k, 13], km * tab[k, 14], sa, ca, speed
 
 
 @njit(cache=True)
@@ -105,40 +150,44 @@ def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
     """
     n = s_tab.shape[0]
     out = np.zeros((n, 8))
+    cph = math.cos(2.0 * math.pi * phase)
+    sph = math.sin(2.0 * math.pi * phase)
     for k in range(n):
         b = s_body[k]
-        row = s_tab[k]
-        rx, ry, rz = row[0], row[1], row[2]
-        wx, wy, wz = body_vel[b, 3], body_vel[b, 4], body_vel[b, 5]
-        vx = body_vel[b, 0] + wy * rz - wz * ry - wind_b[b, 0]
-        vy = body_vel[b, 1] + wz * rx - wx * rz - wind_b[b, 1]
-        vz = body_vel[b, 2] + wx * ry - wy * rx - wind_b[b, 2]
-        vs = vx * row[9] + vy * row[10] + vz * row[11]
-        ux = -(vx - vs * row[9])
-        uy = -(vy - vs * row[10])
-        uz = -(vz - vs * row[11])
-        v2 = ux * ux + uy * uy + uz * uz
-        if v2 < 1e-24:
-            continue
-        speed = math.sqrt(v2)
-        uc = ux * row[3] + uy * row[4] + uz * row[5]
-        un = ux * row[6] + uy * row[7] + uz * row[8]
-        ag = math.atan2(un, uc)
-        twist = row[20] * (row[21] + row[22] * math.cos(2.0 * math.pi * phase - row[23]))
-        alpha = ag + twist
-        cl, cd, cm = section_coefficients_k(alpha, row[25:25 + N_SECTION])
-        q = 0.5 * rho * v2
-        area = row[18] * row[19]
-        sa, ca = math.sin(ag), math.cos(ag)
-        fl = q * area * cl
-        fd = q * area * cd / speed
-        for i in range(3):
-            e_l = -sa * row[3 + i] + ca * row[6 + i]
-            out[k, i] = fl * e_l + fd * (ux, uy, uz)[i]
-            out[k, 3 + i] = q * area * row[18] * cm * row[12 + i]
-        out[k, 6] = alpha
+        fx, fy, fz, mx, my, mz, sa, ca, speed = _strip_one(
+            s_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2], body_vel[b, 3],
+            body_vel[b, 4], body_vel[b, 5], wind_b[b, 0], wind_b[b, 1], wind_b[b, 2], rho,
+            cph, sph)
+        out[k, 0], out[k, 1], out[k, 2] = fx, fy, fz
+        out[k, 3], out[k, 4], out[k, 5] = mx, my, mz
+        out[k, 6] = math.atan2(sa, ca) if speed > 0.0 else 0.0
         out[k, 7] = speed
     return out
+
+
+@njit(cache=True)
+def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
+                         wind_b: np.ndarray, rho: float, phase: float,
+                         out: np.ndarray) -> None:
+    """Add the strips' wrenches about each body origin to ``out`` (n_b, 6) (no allocation).
+
+    ``out`` is the caller's scratch buffer; the kernel writes nothing else.
+    """
+    cph = math.cos(2.0 * math.pi * phase)
+    sph = math.sin(2.0 * math.pi * phase)
+    for k in range(s_tab.shape[0]):
+        b = s_body[k]
+        fx, fy, fz, mx, my, mz, _, _, _ = _strip_one(
+            s_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2], body_vel[b, 3],
+            body_vel[b, 4], body_vel[b, 5], wind_b[b, 0], wind_b[b, 1], wind_b[b, 2], rho,
+            cph, sph)
+        rx, ry, rz = s_tab[k, 0], s_tab[k, 1], s_tab[k, 2]
+        out[b, 0] += fx
+        out[b, 1] += fy
+        out[b, 2] += fz
+        out[b, 3] += mx + ry * fz - rz * fy
+        out[b, 4] += my + rz * fx - rx * fz
+        out[b, 5] += mz + rx * fy - ry * fx
 
 
 @njit(cache=True)

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["N_PLATE", "PLATE_COLS", "plate_loads_k"]
+__all__ = ["N_PLATE", "PLATE_COLS", "plate_loads_k", "plate_wrenches_add_k"]
 
 PLATE_COLS = {
     "le": slice(0, 3),  # leading-edge midpoint, tail body frame [m]
@@ -44,6 +44,40 @@ PLATE_COLS = {
     "cd0": 16,  # friction drag [-]
 }
 N_PLATE = 17
+
+
+@njit(cache=True, inline="always")
+def _plate_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho):
+    """Force, moment about the body origin, alpha_t, beta_t, V of one plate."""
+    rx, ry, rz = tab[k, 9], tab[k, 10], tab[k, 11]
+    ux = -(vox + wy * rz - wz * ry - gx)
+    uy = -(voy + wz * rx - wx * rz - gy)
+    uz = -(voz + wx * ry - wy * rx - gz)
+    v2 = ux * ux + uy * uy + uz * uz
+    if v2 < 1e-24:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    speed = math.sqrt(v2)
+    sn = (ux * tab[k, 6] + uy * tab[k, 7] + uz * tab[k, 8]) / speed
+    if sn > 1.0:
+        sn = 1.0
+    elif sn < -1.0:
+        sn = -1.0
+    cn_ = math.sqrt(1.0 - sn * sn)
+    cn = tab[k, 14] * sn * cn_ + tab[k, 15] * sn * abs(sn)
+    q = 0.5 * rho * v2
+    fn = q * tab[k, 13] * cn
+    fd = q * tab[k, 13] * tab[k, 16] / speed
+    xcp = 0.5 - 0.25 * (ux * tab[k, 3] + uy * tab[k, 4] + uz * tab[k, 5]) / speed
+    px = tab[k, 0] + xcp * tab[k, 12] * tab[k, 3]
+    py = tab[k, 1] + xcp * tab[k, 12] * tab[k, 4]
+    pz = tab[k, 2] + xcp * tab[k, 12] * tab[k, 5]
+    nx, ny, nz = fn * tab[k, 6], fn * tab[k, 7], fn * tab[k, 8]
+    dx, dy, dz = fd * ux, fd * uy, fd * uz
+    return (nx + dx, ny + dy, nz + dz,
+            (py * nz - pz * ny) + (ry * dz - rz * dy),
+            (pz * nx - px * nz) + (rz * dx - rx * dz),
+            (px * ny - py * nx) + (rx * dy - ry * dx),
+            math.atan2(-uz, -ux), math.asin(max(-1.0, min(1.0, -uy / speed))), speed)
 
 
 @njit(cache=True)
@@ -61,39 +95,26 @@ def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
     out = np.zeros((n, 9))
     for k in range(n):
         b = p_body[k]
-        row = p_tab[k]
-        rx, ry, rz = row[9], row[10], row[11]
-        wx, wy, wz = body_vel[b, 3], body_vel[b, 4], body_vel[b, 5]
-        ux = -(body_vel[b, 0] + wy * rz - wz * ry - wind_b[b, 0])
-        uy = -(body_vel[b, 1] + wz * rx - wx * rz - wind_b[b, 1])
-        uz = -(body_vel[b, 2] + wx * ry - wy * rx - wind_b[b, 2])
-        v2 = ux * ux + uy * uy + uz * uz
-        if v2 < 1e-24:
-            continue
-        speed = math.sqrt(v2)
-        sn = (ux * row[6] + uy * row[7] + uz * row[8]) / speed
-        if sn > 1.0:
-            sn = 1.0
-        elif sn < -1.0:
-            sn = -1.0
-        cn_ = math.sqrt(1.0 - sn * sn)
-        cn = row[14] * sn * cn_ + row[15] * sn * abs(sn)
-        q = 0.5 * rho * v2
-        fn = q * row[13] * cn
-        fd = q * row[13] * row[16] / speed
-        xcp = 0.5 - 0.25 * (ux * row[3] + uy * row[4] + uz * row[5]) / speed
-        px = row[0] + xcp * row[12] * row[3]
-        py = row[1] + xcp * row[12] * row[4]
-        pz = row[2] + xcp * row[12] * row[5]
-        nx, ny, nz = fn * row[6], fn * row[7], fn * row[8]
-        dx, dy, dz = fd * ux, fd * uy, fd * uz
-        out[k, 0] = nx + dx
-        out[k, 1] = ny + dy
-        out[k, 2] = nz + dz
-        out[k, 3] = (py * nz - pz * ny) + (ry * dz - rz * dy)
-        out[k, 4] = (pz * nx - px * nz) + (rz * dx - rx * dz)
-        out[k, 5] = (px * ny - py * nx) + (rx * dy - ry * dx)
-        out[k, 6] = math.atan2(-uz, -ux)
-        out[k, 7] = math.asin(max(-1.0, min(1.0, -uy / speed)))
-        out[k, 8] = speed
+        res = _plate_one(p_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2],
+                         body_vel[b, 3], body_vel[b, 4], body_vel[b, 5], wind_b[b, 0],
+                         wind_b[b, 1], wind_b[b, 2], rho)
+        for i in range(9):
+            out[k, i] = res[i]
     return out
+
+
+@njit(cache=True)
+def plate_wrenches_add_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
+                         wind_b: np.ndarray, rho: float, out: np.ndarray) -> None:
+    """Add the plates' wrenches about each body origin to ``out`` (n_b, 6) (no allocation)."""
+    for k in range(p_tab.shape[0]):
+        b = p_body[k]
+        fx, fy, fz, mx, my, mz, _, _, _ = _plate_one(
+            p_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2], body_vel[b, 3],
+            body_vel[b, 4], body_vel[b, 5], wind_b[b, 0], wind_b[b, 1], wind_b[b, 2], rho)
+        out[b, 0] += fx
+        out[b, 1] += fy
+        out[b, 2] += fz
+        out[b, 3] += mx
+        out[b, 4] += my
+        out[b, 5] += mz
