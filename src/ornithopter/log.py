@@ -499,7 +499,8 @@ class FlightLog:
         u = parse_unit(t_unit, where="channel 't': ")
         if u.si != "s":
             raise LogError(f"channel 't': unit {t_unit!r} is not a time unit")
-        t_arr = u.to_si(t_arr)
+        if not u.is_si:
+            t_arr = u.to_si(t_arr)
         if t_arr.size == 0:
             raise LogError("channel 't': a log needs at least one sample")
         check_time(t_arr)
@@ -527,7 +528,8 @@ class FlightLog:
                     f"channel {name!r}: unit {unit!r} is not convertible to its standard unit "
                     f"{info.unit!r}"
                 )
-            arr = uu.to_si(arr)
+            if not uu.is_si:
+                arr = uu.to_si(arr)  # (arr is already a private copy otherwise)
             inf = np.isinf(arr)
             if inf.any():
                 i = int(np.argmax(inf))
