@@ -252,3 +252,15 @@ def test_nonlinear_pendulum_identification():
     res = output_error(nl, Manoeuvre(t, u, y, x0=np.array([0.8, 0.0])), truth * 1.2)
     np.testing.assert_allclose(res.theta, truth, rtol=1e-7)
     assert res.names == ("w2", "c", "b")
+
+
+def test_manoeuvre_from_flight_log():
+    from ornithopter.log import FlightLog
+
+    t, u, x = _record()
+    log = FlightLog.from_arrays(t, {"elevator": u, "alpha": x[:, 0], "q": x[:, 1]})
+    man = Manoeuvre.from_log(log, ["elevator"], ["alpha", "q"], t0=1.0, name="sp")
+    assert man.t[0] >= 1.0 and man.y.shape == (man.t.size, 2)
+    np.testing.assert_array_equal(man.u[:, 0], u[t >= 1.0])
+    with pytest.raises(IdentificationError, match="no channel"):
+        Manoeuvre.from_log(log, ["rudder"], ["q"])

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -94,6 +94,68 @@ class Manoeuvre:
         object.__setattr__(self, "y", y)
         if self.x0 is not None:
             object.__setattr__(self, "x0", np.asarray(self.x0, dtype=float).ravel())
+
+    @classmethod
+    def from_log(
+        cls,
+        log: object,
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        *,
+        x0: np.ndarray | None = None,
+        t0: float | None = None,
+        t1: float | None = None,
+        name: str = "",
+    ) -> Manoeuvre:
+        """Take inputs and outputs from a :class:`~ornithopter.log.FlightLog` (by channel).
+
+        Parameters
+        ----------
+        log : FlightLog
+            Any object with ``log["t"]`` and ``log[channel]`` arrays (SI units).
+        inputs, outputs : sequence of str
+            Channel names, e.g. ``["elevator"]`` and ``["alpha", "q"]``.
+        x0 : ndarray, optional
+            Initial state.
+        t0, t1 : float, optional
+            Keep t0 <= t <= t1 [s].
+        name : str
+            Label.
+
+        Returns
+        -------
+        Manoeuvre
+
+        Raises
+        ------
+        IdentificationError
+            A channel is missing or has NaN (unsampled) values in the window: resample
+            multi-rate logs first.
+        """
+        t = np.asarray(log["t"], dtype=float)
+        keep = np.ones(t.size, dtype=bool)
+        if t0 is not None:
+            keep &= t >= t0
+        if t1 is not None:
+            keep &= t <= t1
+
+        def cols(names):
+            out = []
+            for ch in names:
+                try:
+                    v = np.asarray(log[ch], dtype=float)[keep]
+                except KeyError as exc:
+                    raise IdentificationError(f"log has no channel {ch!r}") from exc
+                if np.any(np.isnan(v)):
+                    raise IdentificationError(
+                        f"channel {ch!r} has unsampled (NaN) values: resample the log first"
+                    )
+                out.append(v)
+            return np.column_stack(out)
+
+        if not inputs or not outputs:
+            raise IdentificationError("name at least one input and one output channel")
+        return cls(t[keep], cols(inputs), cols(outputs), x0=x0, name=name)
 
 
 # ---------------------------------------------------------------------------------------
@@ -200,7 +262,6 @@ class LinearStateSpaceModel:
     n_states: int
     names: tuple[str, ...] | None = None
     matrix_step: float = 1e-6
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def _mats(self, theta):
         A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in self.matrices(theta))
