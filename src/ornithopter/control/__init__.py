@@ -22,6 +22,8 @@ _EXPORTS: dict[str, str] = {
     "periodic_lq_cost": "ornithopter.control.periodic",
     "DiscreteController": "ornithopter.control.sampled",
     "discrete_controller": "ornithopter.control.sampled",
+    "FilteredLoop": "ornithopter.control.filtered",
+    "stroke_filtered_loop": "ornithopter.control.filtered",
     "LoopMargins": "ornithopter.control.analysis",
     "loop_margins": "ornithopter.control.analysis",
     "lq_cost": "ornithopter.control.analysis",
