@@ -101,3 +101,20 @@ def test_validation():
     bad = LinearModel(np.diag([1.0, -1.0]), np.array([[0.0], [1.0]]))
     with pytest.raises(ConvergenceError):
         lqr(bad, np.eye(2), 1.0)
+
+
+def test_robustness_fraction_matches_exact_stability_condition():
+    from ornithopter.control import robustness
+    from ornithopter.linear.lifting import PeriodicDiscreteSystem
+
+    rng = np.random.default_rng(6)
+    a = rng.normal(1.2, 0.3, size=200)  # dispersed open-loop pole
+    b, g = 0.5, 1.0
+    plants = [PeriodicDiscreteSystem.from_lti(LinearModel(np.array([[ai]]), np.array([[b]]),
+                                                          dt=0.1), 2) for ai in a]
+    res = robustness(plants, np.array([[g]]))
+    exact = np.abs(a - b * g) < 1.0  # x+ = (a - b g) x
+    np.testing.assert_array_equal(res.stable, exact)
+    assert res.fraction_stable == pytest.approx(exact.mean())
+    assert res.worst == int(np.argmax(np.abs(a - b * g)))
+    np.testing.assert_allclose(res.spectral_radii, np.abs(a - b * g) ** 2, rtol=1e-12)

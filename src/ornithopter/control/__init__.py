@@ -29,6 +29,8 @@ _EXPORTS: dict[str, str] = {
     "lq_cost": "ornithopter.control.analysis",
     "DesignComparison": "ornithopter.control.analysis",
     "compare_designs": "ornithopter.control.analysis",
+    "Robustness": "ornithopter.control.analysis",
+    "robustness": "ornithopter.control.analysis",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -11,7 +11,7 @@ guarantees a phase margin ≥ 60° and an infinite upward gain margin per channe
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +24,15 @@ from ornithopter.errors import ModelError
 from ornithopter.linear.lifting import PeriodicDiscreteSystem
 from ornithopter.linear.ltp import LinearModel
 
-__all__ = ["DesignComparison", "LoopMargins", "compare_designs", "loop_margins", "lq_cost"]
+__all__ = [
+    "DesignComparison",
+    "LoopMargins",
+    "Robustness",
+    "compare_designs",
+    "loop_margins",
+    "lq_cost",
+    "robustness",
+]
 
 
 @dataclass(frozen=True)
@@ -192,3 +200,48 @@ def compare_designs(
         P = periodic_lq_cost(plant, G, Q, R)
         out.append(DesignComparison(str(name), mu, rho, rho < 1.0, float(np.trace(P[0]))))
     return tuple(out)
+
+
+@dataclass(frozen=True, eq=False)
+class Robustness:
+    """A fixed controller evaluated on a family of plants (e.g. models whose identified
+    parameters are dispersed by their Cramér–Rao bounds).
+
+    Attributes
+    ----------
+    spectral_radii : ndarray, shape (N,)
+        Closed-loop spectral radius (max |multiplier|) for each plant.
+    stable : ndarray of bool, shape (N,)
+    fraction_stable : float
+    worst : int
+        Index of the plant with the largest spectral radius.
+    """
+
+    spectral_radii: NDArray[np.float64]
+    stable: NDArray[np.bool_]
+    fraction_stable: float
+    worst: int
+
+
+def robustness(plants: Sequence[PeriodicDiscreteSystem], gains: ArrayLike) -> Robustness:
+    """Closed-loop stability of one gain set across a family of sampled periodic plants.
+
+    Parameters
+    ----------
+    plants : sequence of PeriodicDiscreteSystem
+        The dispersed plants (same K, n, m), e.g. discretised LTP models linearised at
+        parameter samples θ ~ N(θ̂, Cov_CR).
+    gains : array_like
+        (K, m, n) or (m, n), u_k = −K_k x_k.
+
+    Returns
+    -------
+    Robustness
+    """
+    if len(plants) == 0:
+        raise ModelError("plants must not be empty")
+    rho = np.array([float(np.max(np.abs(closed_loop_multipliers(p, gains)))) for p in plants])
+    st = rho < 1.0
+    rho.setflags(write=False)
+    st.setflags(write=False)
+    return Robustness(rho, st, float(st.mean()), int(np.argmax(rho)))
