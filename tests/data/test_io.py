@@ -90,9 +90,11 @@ def _demo_log():
 @pytest.mark.parametrize("ext", EXTS)
 def test_round_trip_validated_demo_log(tmp_path, ext):
     log = _demo_log()
-    orn.write_log(log, tmp_path / f"f.{ext}")
-    back = orn.read_log(tmp_path / f"f.{ext}", required=["q", "acc_z"])
+    path = orn.write_log(log, tmp_path / f"f.{ext}")
+    before = (path.read_bytes(), path.stat().st_mtime_ns)
+    back = orn.read_log(path, required=["q", "acc_z"])
     assert back == log
+    assert (path.read_bytes(), path.stat().st_mtime_ns) == before  # reading never writes
 
 
 def test_write_replaces_atomically_and_keeps_old_file_on_failure(tmp_path):
