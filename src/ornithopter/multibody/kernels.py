@@ -672,28 +672,69 @@ def _forward_i(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, 
     return _cholesky_solve_i(M, rhs, nv, out, invd)
 
 
-@njit(cache=True)
+@njit(inline="always", **_OPTS)
+def _workspace(nb):
+    """All scratch arrays of one dynamics evaluation, carved out of a single allocation."""
+    nv = nb + 5
+    sizes = (9 * nb, nv * nv, nb, 3 * nb, 9 * nb, 6 * nb, 6 * nb, 6 * nb, nv, nv, nv, nv,
+             nv + 1, nv)
+    tot = 0
+    for z in sizes:
+        tot += z
+    buf = np.empty(tot)
+    o = 0
+    E = buf[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    M = buf[o:o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    cm = buf[o:o + nb]
+    o += nb
+    ch = buf[o:o + 3 * nb].reshape((nb, 3))
+    o += 3 * nb
+    cI = buf[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    V = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    A = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    F = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    zero = buf[o:o + nv]
+    zero[:] = 0.0
+    o += nv
+    b = buf[o:o + nv]
+    o += nv
+    rhs = buf[o:o + nv]
+    o += nv
+    invd = buf[o:o + nv]
+    o += nv
+    pos = buf[o:o + nv + 1]
+    o += nv + 1
+    vd = buf[o:o + nv]
+    return E, M, cm, ch, cI, V, A, F, zero, b, rhs, invd, pos, vd
+
+
+@njit(**_OPTS)
 def forward_dynamics_k(tree, q_nb, theta, v, tau, external):
     """v_dot (n_v,) with all joints free: solves M v_dot = tau + external - C v - g - K theta
-    - D theta_dot by CRBA + RNEA + Cholesky (Featherstone sec. 6.1)."""
+    - D theta_dot by CRBA + RNEA + Cholesky (Featherstone 2008, ch. 6). NaN if M is not
+    positive definite."""
     nb = tree.mass.shape[0]
     nv = nb + 5
+    E, M, cm, ch, cI, V, A, F, zero, b, rhs, invd, pos, _vd = _workspace(nb)
     out = np.empty(nv)
-    pos = np.empty(nv + 1)
     for x in range(4):
         pos[3 + x] = q_nb[x]
     for x in range(nb - 1):
         pos[7 + x] = theta[x]
-    ok = _forward_i(tree, pos, v, tau, external, np.empty((nb, 3, 3)),
-                  np.empty((nv, nv)), np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)),
-                  np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)), np.zeros(nv),
-                  np.empty(nv), np.empty(nv), np.empty(nv), out)
+    ok = _forward_i(tree, pos, v, tau, external, E, M, cm, ch, cI, V, A, F, zero, b, rhs,
+                    invd, out)
     if not ok:
         out[:] = np.nan
     return out
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     """Fuselage v_dot (6,) and joint torques (n_j,) for prescribed joint motion.
 
@@ -701,35 +742,37 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
     b_b)`` are solved (Cholesky of the composite inertia M_bb), and the joint rows give the
     actuator torques ``tau = M_jb a + M_jj theta_dd + b_j + K theta + D theta_dot -
     external_j`` (springs and dampers are overcome by the actuators), so that feeding tau
-    to ``forward_dynamics_k`` returns the same accelerations.
+    to ``forward_dynamics_k`` returns the same accelerations. NaN if M_bb is not positive
+    definite.
     """
     nb = tree.mass.shape[0]
-    nv = nb + 5
     nj = nb - 1
-    E = np.empty((nb, 3, 3))
+    E, M, cm, ch, cI, V, A, F, _zero, b, rhs, invd, _pos, vd = _workspace(nb)
     _joint_rotations_i(tree, theta, 0, E)
-    M = np.empty((nv, nv))
-    _crba_i(tree, E, M, np.empty(nb), np.empty((nb, 3)), np.empty((nb, 3, 3)))
-    V = np.empty((nb, 6))
-    A = np.empty((nb, 6))
-    F = np.empty((nb, 6))
-    vd = np.zeros(nv)
+    _crba_i(tree, E, M, cm, ch, cI)
+    for x in range(6):
+        vd[x] = 0.0
     for k in range(nj):
         vd[6 + k] = theta_dd[k]
-    b = np.empty(nv)
     _rnea_i(tree, E, q_nb[0], q_nb[1], q_nb[2], q_nb[3], v, vd, 1.0, V, A, F, b)
     # b = M [0; theta_dd] + C v + g
-    rhs = np.empty(6)
     for x in range(6):
         rhs[x] = external[x] - b[x]
-    Mb = M[0:6, 0:6].copy()
     a = np.empty(6)
-    ok = _cholesky_solve_i(Mb, rhs, 6, a, np.empty(6))
     tau = np.empty(nj)
+    # factor the leading 6 x 6 block in place; the joint rows M[6:, 0:6] stay intact
+    ok = _cholesky_solve_i(M, rhs, 6, a, invd)
     if not ok:
         a[:] = np.nan
         tau[:] = np.nan
         return a, tau
+    for k in range(nj):
+        t = b[6 + k] - external[6 + k] + tree.stiffness[k] * theta[k] \
+            + tree.damping[k] * v[6 + k]
+        for x in range(6):
+            t += M[6 + k, x] * a[x]
+        tau[k] = t
+    return a, tau
     for k in range(nj):
         t = b[6 + k] - external[6 + k] + tree.stiffness[k] * theta[k] \
             + tree.damping[k] * v[6 + k]
