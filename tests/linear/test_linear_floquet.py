@@ -252,3 +252,16 @@ def test_exponents_approach_averaged_eigenvalues_for_fast_periods():
     # w grows 4x per step: the gap must fall at least like 1/w (for a single cosine the
     # O(1/w) term cancels, [A1, A1] = 0, and it falls like 1/w^2: ratio ~16)
     assert gaps[0] / gaps[1] > 3.5 and gaps[1] / gaps[2] > 3.5
+
+
+def test_error_estimate_tracks_true_error_and_warns():
+    from ornithopter.errors import ConvergenceWarning
+
+    A = mathieu_vec(1.3, 1.0)
+    ref = monodromy(A, np.pi, 3000, method="magnus6", vectorized=True)
+    for n in (40, 160):
+        res = floquet(A, period=np.pi, n_steps=n, vectorized=True, error_tol=1.0)
+        true = np.max(np.abs(res.monodromy - ref)) / np.max(np.abs(res.monodromy))
+        assert 0.3 * true < res.error_estimate < 3.0 * true
+    with pytest.warns(ConvergenceWarning, match="error estimate"):
+        floquet(A, period=np.pi, n_steps=8, vectorized=True)

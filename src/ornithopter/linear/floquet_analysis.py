@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from ornithopter.errors import ModelError, OrnithopterWarning
+from ornithopter.errors import ConvergenceWarning, ModelError, OrnithopterWarning
 
 __all__ = [
     "ExponentComparison",
@@ -382,6 +382,10 @@ class FloquetResult:
         State names (``x0 …`` for a bare callable).
     method : str
         Integrator used.
+    error_estimate : float
+        Richardson estimate of the relative error of the monodromy,
+        max|M_n − M_{n/2}| / ((2^p − 1) max|M_n|) for a method of order p (nan when not
+        computed).
     """
 
     period: float
@@ -397,6 +401,7 @@ class FloquetResult:
     spectral_radius: float
     state_names: tuple[str, ...]
     method: str
+    error_estimate: float = float("nan")
 
     def compare_with_averaged(self, lti: Any) -> ExponentComparison:
         """Pair the exponents with an averaged model's eigenvalues
@@ -418,6 +423,8 @@ def floquet(
     neutral: Mapping[str, ArrayLike | str] | Sequence[str] | None = None,
     neutral_tol: float = 1e-6,
     vectorized: bool = False,
+    estimate_error: bool = True,
+    error_tol: float = 1e-6,
 ) -> FloquetResult:
     """Floquet analysis: transition matrices over one period, monodromy, multipliers,
     exponents, neutral multipliers and the stability test.
@@ -447,6 +454,11 @@ def floquet(
         Tolerance of that check.
     vectorized : bool
         Whether a callable accepts an array of times (see :func:`propagators`).
+    estimate_error : bool
+        Also form the monodromy with half the steps (50 % more work) and report the
+        Richardson error estimate (``FloquetResult.error_estimate``).
+    error_tol : float
+        A ``ConvergenceWarning`` with the estimate is issued when it exceeds this.
 
     Returns
     -------
@@ -458,6 +470,19 @@ def floquet(
     steps = propagators(ltp, t0, t0 + T, n_steps, method=method, vectorized=vectorized)
     trans = _chain(steps)
     M = trans[-1]
+    err = float("nan")
+    if estimate_error and n_steps >= 2:
+        half = propagators(ltp, t0, t0 + T, n_steps // 2, method=method, vectorized=vectorized)
+        # an odd n_steps halves to a different grid; the estimate still bounds the order
+        ratio = (n_steps / (n_steps // 2)) ** _ORDER[method] - 1.0
+        err = float(np.max(np.abs(M - _chain(half)[-1])) / ratio / max(np.max(np.abs(M)), 1e-300))
+        if err > error_tol:
+            warnings.warn(
+                f"Floquet monodromy error estimate {err:.3g} exceeds {error_tol:g} with "
+                f"{n_steps} {method} steps per period; increase n_steps",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
     n = M.shape[0]
     names = tuple(ltp.state_names) if hasattr(ltp, "state_names") else tuple(
         f"x{i}" for i in range(n)
@@ -527,6 +552,7 @@ def floquet(
         spectral_radius=rho,
         state_names=names,
         method=method,
+        error_estimate=err,
     )
 
 
