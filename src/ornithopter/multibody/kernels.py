@@ -18,13 +18,13 @@ Conventions
   ``s_i = rotation^T a``.
 * The motion transform parent -> child is ``v' = E (v + w x r)``, ``w' = E w`` and its
   force transpose child -> parent is ``f = E^T f'``, ``n = E^T n' + r x E^T f'``
-  (Featherstone eqs. 2.24-2.25), with ``r`` the joint origin in the parent frame.
+  (Featherstone 2008, ch. 2), with ``r`` the joint origin in the parent frame.
 * The fuselage quasi-velocities ``v[0:6] = [u v w p q r]`` are its twist in body axes; their
   time derivatives are exactly its spatial acceleration in body coordinates, which is why
   the floating-base RNEA/CRBA below solve the Boltzmann-Hamel equations in these
-  quasi-velocities (Featherstone ch. 9.2; Grauer & Hubbard 2013, ch. 3).
+  quasi-velocities (Featherstone 2008, ch. 9; Grauer & Hubbard 2013, ch. 3).
 * Gravity (``tree.gravity`` [m/s^2] along +z NED) enters as a fictitious upward acceleration
-  of the base (Featherstone sec. 5.3).
+  of the base (Featherstone 2008, ch. 5).
 """
 
 from __future__ import annotations
@@ -244,7 +244,7 @@ def body_velocities_k(tree, theta, v):
 def body_jacobians_k(tree, theta):
     """Frame-origin Jacobians J (n_b, 6, n_v): twist of body i in its axes = J[i] @ v.
 
-    Recursion ``J_0 = I_6``, ``J_i = X_i J_p + S_i e_(5+i)`` (Featherstone sec. 3.2).
+    Recursion ``J_0 = I_6``, ``J_i = X_i J_p + S_i e_(5+i)`` (Featherstone 2008, ch. 3).
     """
     nb = tree.mass.shape[0]
     nv = nb + 5
@@ -276,7 +276,7 @@ def body_jacobians_k(tree, theta):
 def jacobian_derivatives_k(tree, theta):
     """dJ (n_b, n_j, 6, n_v): partial derivative of ``body_jacobians_k`` by each joint angle.
 
-    From ``dX_i/dtheta_i = -crm(S_i) X_i`` (Featherstone eq. 2.43 for a revolute joint):
+    From ``dX_i/dtheta_i = -crm(S_i) X_i`` (Featherstone 2008, ch. 2-4, for a revolute joint):
     ``dJ_i/dtheta_k = X_i dJ_p/dtheta_k - [k = i - 1] crm(S_i) J_i``, with
     ``crm([0; s]) [v; w] = [s x v; s x w]``.
     """
@@ -322,11 +322,12 @@ def jacobian_derivatives_k(tree, theta):
 
 
 def _crba_py(tree, E, M, cm, ch, cI):
-    """Mass matrix by the composite-rigid-body algorithm (Featherstone sec. 6.2, 9.2).
+    """Mass matrix by the composite-rigid-body algorithm (Featherstone 2008, ch. 6 and 9).
 
     Composite inertias are carried as (mass, first moment h, inertia about the frame
-    origin) and shifted with Featherstone's Table 2.5 (``I_B = I_A - (h x d x + d x h x)
-    - m d x d x`` for the origin moved by ``d``), which stays valid for massless links.
+    origin) and shifted with the rigid-body inertia transform of Featherstone (2008, ch. 2),
+    ``I_B = I_A - (h x d x + d x h x) - m d x d x`` for the origin moved by ``d``, which
+    stays valid for massless links.
     """
     nb = tree.mass.shape[0]
     nv = nb + 5
@@ -442,7 +443,7 @@ def mass_matrix_k(tree, theta):
 
 
 def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
-    """Inverse dynamics: out = M vd + C(v) v + grav * g (Featherstone sec. 5.3, 9.2).
+    """Inverse dynamics: out = M vd + C(v) v + grav * g (Featherstone 2008, ch. 5 and 9).
 
     ``vd`` holds the quasi-acceleration (fuselage spatial acceleration in body coordinates
     and joint accelerations); ``grav`` is 1.0 to include gravity, 0.0 to leave it out;
@@ -597,7 +598,7 @@ def _cholesky_solve_py(M, b, n, x, invd):
     """Solve M x = b for symmetric positive definite M (leading n x n block) in place.
 
     M's lower triangle is overwritten by its Cholesky factor (Golub & Van Loan, "Matrix
-    Computations", alg. 4.2.1); ``invd`` receives the reciprocal pivots. Returns False when
+    Computations", sec. 4.2); ``invd`` receives the reciprocal pivots. Returns False when
     a pivot is not positive (M not positive definite).
     """
     for j in range(n):

@@ -347,7 +347,7 @@ class MultibodySystem:
         Returns
         -------
         ndarray (n_p,)
-            Time derivative of p [m/s, 1/s, rad/s] (Grauer & Hubbard 2013, sec. 3.2).
+            Time derivative of p [m/s, 1/s, rad/s] (Grauer & Hubbard 2013, ch. 3).
         """
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
@@ -443,8 +443,7 @@ class MultibodySystem:
         -------
         MassProperties
             By summing each body's mass, CoM and its inertia rotated into fuselage axes and
-            shifted with the parallel-axis theorem (Greenwood, "Advanced Dynamics", 2003,
-            sec. 2.4).
+            shifted with the parallel-axis theorem (Greenwood, "Advanced Dynamics", 2003).
         """
         p = self._p(p)
         R, o = _k.body_poses_k(self._tree, p[7:])
@@ -465,7 +464,7 @@ class MultibodySystem:
         """Mass matrix M(p) (n_v, n_v) [kg, kg m, kg m^2] by the compiled CRBA.
 
         ``M = sum_b J_b^T diag(m_b I_3, I_b) J_b`` (SPEC.md section 3), computed by the
-        composite-rigid-body algorithm (Featherstone 2008, sec. 6.2). It depends on theta
+        composite-rigid-body algorithm (Featherstone 2008, ch. 6). It depends on theta
         only.
         """
         p = self._p(p)
@@ -492,7 +491,7 @@ class MultibodySystem:
         """Linear momentum and angular momentum about the system CoM, both in NED.
 
         Sums over bodies: ``L = sum m_b v_b``, ``H = sum (x_b - x_c) x m_b v_b + R_b I_b w_b``
-        (Greenwood 2003, sec. 2.4), with body velocities from the body Jacobians.
+        (Greenwood 2003), with body velocities from the body Jacobians.
         """
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
@@ -517,7 +516,7 @@ class MultibodySystem:
 
         ``g = -sum_b J_b^T [m_b C_bn (0, 0, g_0); 0]``, the derivative of the gravity
         potential along each quasi-velocity direction (computed by the RNEA with the
-        base accelerated upward, Featherstone 2008, sec. 5.3). Joint springs are not
+        base accelerated upward, Featherstone 2008, ch. 5). Joint springs are not
         included here (they are in ``potential_energy`` and ``forward_dynamics``).
         """
         p = self._p(p)
@@ -525,7 +524,7 @@ class MultibodySystem:
 
     def coriolis(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(p, v) v (n_v,) [N, N m]: Coriolis, centrifugal and gyroscopic forces (compiled
-        RNEA with zero acceleration and no gravity; Featherstone 2008, sec. 5.3 and 9.2)."""
+        RNEA with zero acceleration and no gravity; Featherstone 2008, ch. 5 and 9)."""
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
         return self._call(_k.coriolis_k, self._tree, p[7:], v)
@@ -572,7 +571,7 @@ class MultibodySystem:
 
         Solves ``M v_dot = tau + external - C v - g - K theta - D theta_dot`` (SPEC.md
         section 3) by the compiled CRBA, RNEA and a Cholesky factorisation (Featherstone
-        2008, sec. 6.1).
+        2008, ch. 6).
 
         Parameters
         ----------
@@ -680,17 +679,18 @@ class MultibodySystem:
         Index convention: ``Gamma[r, j, k]`` is the r-th component of the Lie bracket of the
         j-th and k-th quasi-velocity fields, ``[X_j, X_k] = sum_r Gamma[r, j, k] X_r`` with
         ``X_k`` the k-th column of ``Phi(p)`` and ``[X, Y] = (dY/dp) X - (dX/dp) Y``.
-        ``Gamma`` is antisymmetric in (j, k). (These are Greenwood's gamma^r_{jk} of
-        "Advanced Dynamics", 2003, sec. 4.4, with the sign of the vector-field bracket; for
+        ``Gamma`` is antisymmetric in (j, k). These are Hamel's transitivity coefficients
+        of the Boltzmann-Hamel equations (Greenwood, "Advanced Dynamics", 2003); texts
+        differ in their sign and index order, ours is fixed by the bracket above. For
         body-axis fuselage velocities they are the structure constants of se(3) and zero
-        for the joint rates, independent of p.)
+        for the joint rates, independent of p.
 
         Computed from the definition: the derivatives of Phi, a polynomial of degree 2 in
         q, are exact central differences with unit step, and the bracket is expressed in
         the basis by least squares (it is tangent to the configuration manifold; a
         residual above 1e-9 raises ModelError).
 
-        The equations of motion read (Hamel's form, Greenwood 2003 eq. 4.168 in this
+        The equations of motion read (Hamel's form, Greenwood 2003, in this
         convention) ``d/dt(dT/dv_r) - sum_jk Gamma[k, j, r] v_j dT/dv_k - X_r(T) = Q_r``.
         """
         p = self._p(p)
@@ -749,7 +749,7 @@ class MultibodySystem:
 
         ``(C v)_r = (M_dot v)_r - v^T (dM/dtheta_r) v / 2 - sum_jk Gamma[k, j, r] v_j P_k``
         with ``P = M v``, ``M_dot = sum_k dM/dtheta_k theta_dot_k`` and the last-but-one
-        term only in the joint rows (Greenwood 2003, sec. 4.4; SPEC.md section 3).
+        term only in the joint rows (Greenwood 2003; SPEC.md section 3).
         """
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
@@ -767,7 +767,7 @@ class MultibodySystem:
 
         ``sum_b J_b^T [m_b (J_dot_v,b v + w_b x v_b); I_b J_dot_w,b v + w_b x I_b w_b]`` with
         each body's CoM Jacobian J_b in its own axes and ``J_dot = sum_k dJ/dtheta_k
-        theta_dot_k`` (Kane & Levinson, "Dynamics: Theory and Applications", 1985, ch. 6;
+        theta_dot_k`` (Kane & Levinson, "Dynamics: Theory and Applications", 1985;
         SPEC.md section 3).
         """
         p = self._p(p)
@@ -796,7 +796,7 @@ class MultibodySystem:
         ``C = C1 + C2``: ``C1_rk = sum_j (d_j M_rk + d_k M_rj - d_r M_jk) v_j / 2`` (Christoffel
         symbols of the first kind along the quasi-velocity fields, nonzero only for joint
         directions) and the skew gyroscopic part ``C2_rj = -sum_k Gamma[k, j, r] P_k`` with
-        ``P = M v`` (Hamel term; cf. Featherstone 2008 sec. 9.2 and Greenwood 2003 sec. 4.4).
+        ``P = M v`` (Hamel term; cf. Featherstone 2008, ch. 9, and Greenwood 2003).
         """
         p = self._p(p)
         v = self._vec(v, self._nv, "v")
