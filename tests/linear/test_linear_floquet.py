@@ -194,7 +194,8 @@ def test_non_neutral_direction_warns():
     with warnings.catch_warnings(record=True) as rec:
         warnings.simplefilter("always")
         res = floquet(A, period=T, n_steps=50, neutral={"bad": np.array([0, 0, 0, 1.0, 0])})
-    assert any(issubclass(w.category, OrnithopterWarning) for w in rec)
+    assert any(issubclass(w.category, OrnithopterWarning) and "not neutral" in str(w.message)
+               for w in rec)
     assert res.neutral == ()
 
 
