@@ -17,9 +17,11 @@ import time
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.signal import lfilter
 
+from ornithopter.data.fourier import czt_spectrum, fourier_transform
 from ornithopter.sim.inputs import design_multisines, input_3211
-from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, output_error
+from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, lesq, output_error
 
 G = 9.80665
 U0 = 4.0  # trim airspeed [m/s]
@@ -120,6 +122,7 @@ def run() -> dict:
         {"case": "max |estimate - truth| / CR bound", "value": err, "unit": "sigma",
          "peer": None, "ratio": None, "target": "< 4"},
     ]
+    results += _equation_error_and_fourier()
     return {
         "name": "sysid",
         "results": results,
@@ -130,6 +133,50 @@ def run() -> dict:
             "waits for the flight-model adapter."
         ),
     }
+
+
+def _best(fn, repeat=3):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def _equation_error_and_fourier() -> list[dict]:
+    rng = np.random.default_rng(1)
+    n, p = 20000, 10
+    X = np.column_stack([np.ones(n), rng.standard_normal((n, p - 1)).cumsum(axis=0) / 50])
+    z = X @ rng.standard_normal(p) + lfilter([1.0], [1.0, -0.8], rng.standard_normal(n))
+    t_lesq = _best(lambda: lesq(X, z))
+    t_np = _best(lambda: np.linalg.lstsq(X, z, rcond=None))
+    dt = 0.005
+    x = rng.standard_normal((n, 4))
+    f = np.linspace(0.05, 5.0, 200)
+    t_ft = _best(lambda: fourier_transform(x, dt, f))
+    tt = np.arange(n) * dt
+
+    def direct():
+        return dt * np.exp(-2j * np.pi * np.outer(f, tt)) @ x
+
+    t_direct = _best(direct)
+    t_czt = _best(lambda: czt_spectrum(x, dt, f_start=0.05, f_stop=5.0, n_points=200))
+    t_ms = _best(lambda: design_multisines(3, 20.0, f_min=0.1, f_max=3.0, flap_frequency=4.0),
+                 repeat=1)
+    return [
+        {"case": "lesq N=20000 n_p=10 with coloured-residual bounds", "value": t_lesq,
+         "unit": "s", "peer": "numpy.linalg.lstsq (estimates only)", "ratio": t_lesq / t_np,
+         "target": "informative (extra work: SVD, FFT autocorrelation, projection debias)"},
+        {"case": "finite Fourier integral (cubic), 20000 x 4 samples, 200 frequencies",
+         "value": t_ft, "unit": "s", "peer": "direct matrix DFT (rectangle rule)",
+         "ratio": t_ft / t_direct, "target": "ratio ~ 1 (end corrections are O(M))"},
+        {"case": "chirp-z zoom spectrum, 20000 x 4 samples, 200 points", "value": t_czt,
+         "unit": "s", "peer": "direct matrix DFT", "ratio": t_czt / t_direct,
+         "target": "ratio < 1"},
+        {"case": "design 3 orthogonal multisines (20 s, 0.1-3 Hz, flap 4 Hz excluded)",
+         "value": t_ms, "unit": "s", "peer": None, "ratio": None, "target": "< 10 s"},
+    ]
 
 
 if __name__ == "__main__":

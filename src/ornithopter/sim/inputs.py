@@ -275,7 +275,7 @@ def _optimise_phases(h, amp, phi0, n_grid, *, n_clip: int, p_norms) -> np.ndarra
     The clipping step (Van der Ouderaa, Schoukens & Renneboog, IEEE Trans. Instrum. Meas.
     37, 1988) clips the signal and takes the phases of the clipped signal's harmonics;
     the L_p step minimises ||u||_p (p rising towards the max norm) over the phases with
-    its analytic gradient by L-BFGS (Morelli 2003 minimises the RPF over the phases by
+    its analytic gradient by BFGS (Morelli 2003 minimises the RPF over the phases by
     a gradient method starting from Schroeder's). The best phases seen are returned.
     """
     best_phi, best = phi0.copy(), _rpf_grid(h, amp, phi0, n_grid)
@@ -303,8 +303,8 @@ def _optimise_phases(h, amp, phi0, n_grid, *, n_clip: int, p_norms) -> np.ndarra
             grad = -amp * np.imag(np.exp(1j * x) * np.conj(G))
             return val, grad
 
-        res = minimize(cost, phi, jac=True, method="L-BFGS-B",
-                       options={"maxiter": 300, "gtol": 1e-10})
+        res = minimize(cost, phi, jac=True, method="BFGS",
+                       options={"maxiter": 500, "gtol": 1e-10})
         phi = res.x
         r = _rpf_grid(h, amp, phi, n_grid)
         if r < best:
@@ -331,7 +331,8 @@ def design_multisines(
     [f_min, f_max], minus those within ``guard`` of a multiple of ``flap_frequency``;
     they are dealt out to the inputs in turn (interleaved), so every input covers the
     band and the inputs are orthogonal over [0, T]. For each input the phases start at
-    Schroeder's and are optimised for a low relative peak factor; then, if
+    Schroeder's (and two deterministic variants of them) and are optimised for a low
+    relative peak factor, keeping the best; then, if
     ``start_at_zero``, the time origin is shifted (φ_k += 2π f_k τ) so the input starts at
     zero, which keeps the RPF and the orthogonality. The amplitudes are finally scaled so
     that the peak |u| over a period equals ``amplitude``.
@@ -412,7 +413,15 @@ def design_multisines(
         a = np.sqrt(pw / pw.sum())
         phi0 = schroeder_phases(pw)
         schroeder.append(_rpf_grid(hi_, a, phi0, grid))
-        phi = _optimise_phases(hi_, a, phi0, grid, n_clip=60, p_norms=(8, 16, 32, 64))
+        # deterministic multi-start: Schroeder's phases, their mirror image, and Schroeder's
+        # with every other harmonic inverted; the lowest peak factor wins
+        best_r = np.inf
+        for start in (phi0, -phi0, phi0 + np.pi * (np.arange(hi_.size) % 2)):
+            cand = _optimise_phases(hi_, a, start, grid, n_clip=60,
+                                    p_norms=(8, 16, 32, 64, 128))
+            r = _rpf_grid(hi_, a, cand, grid)
+            if r < best_r:
+                best_r, phi = r, cand
         if start_at_zero:
             u = _synth(hi_, a, phi, grid)
             jz = np.flatnonzero((u[:-1] <= 0) & (u[1:] > 0))

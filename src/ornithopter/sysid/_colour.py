@@ -110,6 +110,7 @@ def coloured_middle(
     *,
     max_lag: int | str | None = "auto",
     debias: np.ndarray | None = None,
+    orthonormal: bool = False,
 ) -> np.ndarray:
     """The middle matrix Σ_i Σ_j s_i R_vv(i-j) s_jᵀ of the sandwich covariance.
 
@@ -124,6 +125,8 @@ def coloured_middle(
     debias : ndarray, shape (N, p'), optional
         Regressors the residuals are orthogonal to; when given (and the lags are
         truncated), the projection bias is removed (:func:`debiased_autocorrelation`).
+    orthonormal : bool, default False
+        ``debias`` already has orthonormal columns.
 
     Returns
     -------
@@ -137,7 +140,7 @@ def coloured_middle(
         lag = auto_lag(r) if isinstance(max_lag, str) else np.full(r.shape[1:], int(max_lag))
         lag = np.minimum(lag, n - 1)
         if debias is not None:
-            r = debiased_autocorrelation(r, debias, lag)
+            r = debiased_autocorrelation(r, debias, lag, orthonormal=orthonormal)
         else:
             k = np.arange(n).reshape((n,) + (1,) * (r.ndim - 1))
             r = np.where(k > lag, 0.0, r)
@@ -149,7 +152,9 @@ def coloured_middle(
     return 0.5 * (m + np.swapaxes(m, 0, 1))
 
 
-def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
+def projection_bias_matrix(
+    x: np.ndarray, n_lags: int, *, orthonormal: bool = False
+) -> np.ndarray:
     """Expected sample autocovariance of least-squares residuals, as a linear map.
 
     For residuals v = P e with P = I − QQᵀ (Q the thin QR factor of the regressors) and a
@@ -172,19 +177,25 @@ def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
         Regressors.
     n_lags : int
         Number of lags L + 1.
+    orthonormal : bool, default False
+        ``x`` already has orthonormal columns spanning the regressors (e.g. the U of
+        their SVD): skip the QR factorisation.
 
     Returns
     -------
     ndarray, shape (n_lags, n_lags)
     """
     n = x.shape[0]
-    q, _ = np.linalg.qr(x)
+    q = x if orthonormal else np.linalg.qr(x)[0]
     L = int(n_lags) - 1
     nl2 = min(2 * L, n - 1) + 1
     nfft = _next_fast(2 * n)
-    fq = np.fft.rfft(q, n=nfft, axis=0)
-    # H[l, a, b] = Σ_i q[i, a] q[i + l, b]
-    H = np.fft.irfft(np.conj(fq)[:, :, None] * fq[:, None, :], n=nfft, axis=0)[:nl2]
+    # H[l, a, b] = Σ_i q[i, a] q[i + l, b]: direct products for few lags, else by FFT
+    if nl2 < 5 * np.log2(nfft) * nfft / n:
+        H = np.stack([q[: n - ll].T @ q[ll:] for ll in range(nl2)])
+    else:
+        fq = np.fft.rfft(q, n=nfft, axis=0)
+        H = np.fft.irfft(np.conj(fq)[:, :, None] * fq[:, None, :], n=nfft, axis=0)[:nl2]
     P = np.zeros(2 * L + 1)
     P[:nl2] = np.trace(H, axis1=1, axis2=2)
     lags = np.arange(L + 1)
@@ -215,7 +226,9 @@ def projection_bias_matrix(x: np.ndarray, n_lags: int) -> np.ndarray:
     return a / n
 
 
-def debiased_autocorrelation(r: np.ndarray, x: np.ndarray, lags: np.ndarray) -> np.ndarray:
+def debiased_autocorrelation(
+    r: np.ndarray, x: np.ndarray, lags: np.ndarray, *, orthonormal: bool = False
+) -> np.ndarray:
     """Autocovariance of the noise from that of least-squares residuals (see above).
 
     Parameters
@@ -235,7 +248,7 @@ def debiased_autocorrelation(r: np.ndarray, x: np.ndarray, lags: np.ndarray) -> 
     lags = np.atleast_1d(np.asarray(lags, dtype=int))
     rr = r if r.ndim == 2 else r[:, None]
     out = np.zeros_like(rr)
-    a = projection_bias_matrix(x, int(lags.max()) + 1)
+    a = projection_bias_matrix(x, int(lags.max()) + 1, orthonormal=orthonormal)
     for lag in np.unique(lags):
         cols = np.flatnonzero(lags == lag)
         out[: lag + 1, cols] = np.linalg.solve(a[: lag + 1, : lag + 1], rr[: lag + 1, cols])

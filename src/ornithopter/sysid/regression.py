@@ -201,7 +201,9 @@ def lesq(
     sse = np.sum(res**2, axis=0)
     s2 = sse / dof
     cov = inv_xtx * s2 if z.ndim == 1 else inv_xtx[:, :, None] * s2
-    middle = coloured_middle(X, res, max_lag=max_lag, debias=None if max_lag is None else X)
+    middle = coloured_middle(
+        X, res, max_lag=max_lag, debias=None if max_lag is None else U, orthonormal=True
+    )
     if z.ndim == 1:
         cov_c = inv_xtx @ middle @ inv_xtx
     else:
