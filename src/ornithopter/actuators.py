@@ -61,7 +61,10 @@ ACTUATOR_KINDS = ("flapping_drive", "servo")
 
 @njit(cache=True)
 def drive_derivative_k(par: np.ndarray, f: float, throttle: float) -> tuple[float, float]:
-    """(df/dt [Hz/s], dphi/dt [cycles/s]); ``par`` = (gain, offset, tau, f_min, f_max)."""
+    """(df/dt [Hz/s], dphi/dt [cycles/s]) at frequency ``f`` [Hz] and ``throttle`` [0-1].
+
+    ``par`` = (gain, offset, tau, f_min, f_max).
+    """
     th = min(max(throttle, 0.0), 1.0)
     fc = min(max(par[1] + par[0] * th, par[3]), par[4])
     return (fc - f) / par[2], f
@@ -72,7 +75,9 @@ def crank_wing_k(phi: float, f: float, fdot: float, mean: float, a: np.ndarray,
                  b: np.ndarray) -> tuple[float, float, float]:
     """Wing angle [rad], rate [rad/s], acceleration [rad/s^2] from the crank phase.
 
-    ``a[k], b[k]`` (k = 1..K; index 0 unused) are the waveform's Fourier coefficients [rad].
+    ``phi`` crank phase [cycles], ``f`` frequency [Hz], ``fdot`` its rate [Hz/s], ``mean``
+    mean dihedral [rad]; ``a[k], b[k]`` (k = 1..K; index 0 unused) the waveform's Fourier
+    coefficients [rad].
     """
     th = mean
     d1 = 0.0
@@ -90,7 +95,8 @@ def crank_wing_k(phi: float, f: float, fdot: float, mean: float, a: np.ndarray,
 @njit(cache=True)
 def servo_derivative_k(par: np.ndarray, x: float, v: float,
                        u: float) -> tuple[float, float, float]:
-    """Servo (dx/dt, dv/dt, joint acceleration); ``par`` = (wn, zeta, rate_limit, lo, hi)."""
+    """Servo (dx/dt, dv/dt, joint acceleration) at state (``x`` [rad], ``v`` [rad/s]) and
+    command ``u`` [rad]; ``par`` = (wn, zeta, rate_limit, lo, hi)."""
     wn, zeta, rl, lo, hi = par[0], par[1], par[2], par[3], par[4]
     uc = min(max(u, lo), hi)
     rate = min(max(v, -rl), rl)
@@ -110,6 +116,12 @@ def actuator_rhs_k(drive_par: np.ndarray, mean: float, a: np.ndarray, b: np.ndar
 
     Parameters
     ----------
+    drive_par : (5,)
+        Drive parameters (:attr:`FlappingDrive.params`).
+    mean, a, b
+        Wing waveform (:func:`crank_wing_k`).
+    servo_par : (n_s, 5)
+        Servo parameters (:attr:`Servo.params`).
     state : (2 + 2 n_s,)
         [f, phi, x_1, v_1, ..., x_n, v_n] (see :attr:`ActuatorModel.state_names`).
     throttle : float
@@ -272,7 +284,8 @@ class ActuatorModel:
         return tuple(names)
 
     def steady_state(self, *, throttle: float, servo_u=None, phase: float = 0.0) -> np.ndarray:
-        """State at rest at the given throttle [0-1], servo commands [rad] and crank phase."""
+        """State at rest at ``throttle`` [0-1], servo commands ``servo_u`` [rad] and crank
+        ``phase`` [cycles]."""
         u = np.zeros(len(self.servos)) if servo_u is None else np.asarray(servo_u, float)
         if u.shape != (len(self.servos),):
             raise ModelError(f"servo_u must have shape ({len(self.servos)},)")
@@ -284,7 +297,8 @@ class ActuatorModel:
         return x
 
     def derivatives(self, state, *, throttle: float, servo_u=None):
-        """Python wrapper of :func:`actuator_rhs_k` (validated); returns the same triple."""
+        """Validated wrapper of :func:`actuator_rhs_k`: ``state`` (n_states,), ``throttle``
+        [0-1], ``servo_u`` (n_servos,) [rad]; returns the same triple."""
         x = np.ascontiguousarray(state, dtype=float)
         if x.shape != (self.n_states,) or not np.all(np.isfinite(x)):
             raise ModelError(f"state must be finite with shape ({self.n_states},)")

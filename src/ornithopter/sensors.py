@@ -34,7 +34,7 @@ True signals:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -214,7 +214,7 @@ class SensorReadings:
     sensors: Mapping[str, SensorChannel]
 
     def channel(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(t, values) of a log channel such as ``"acc_z"`` or ``"wing_angle_meas"``."""
+        """(t, values) of the log channel ``name``, e.g. ``"acc_z"`` or ``"wing_angle_meas"``."""
         for ch in self.sensors.values():
             if name in ch.names:
                 return ch.t, ch.values[:, ch.names.index(name)]
@@ -299,8 +299,14 @@ def apply_channel(t: np.ndarray, x: np.ndarray, spec: ChannelSpec, *,
     return ts, ys
 
 
-def measure(sensors, *, t, quat, omega, omega_dot=None, accel=None, wing_angle_right=None,
-            wing_angle_left=None, seed: int | np.random.Generator) -> SensorReadings:
+SensorSpec = ImuSpec | MagnetometerSpec | WingAngleSpec
+
+
+def measure(sensors: Sequence[SensorSpec], *, t: np.ndarray, quat: np.ndarray,
+            omega: np.ndarray, omega_dot: np.ndarray | None = None,
+            accel: np.ndarray | None = None, wing_angle_right: np.ndarray | None = None,
+            wing_angle_left: np.ndarray | None = None,
+            seed: int | np.random.Generator) -> SensorReadings:
     """Apply sensors to a trajectory sampled on a uniform grid.
 
     Parameters
@@ -368,7 +374,7 @@ def measure(sensors, *, t, quat, omega, omega_dot=None, accel=None, wing_angle_r
 
 
 def _channel(rd: ParamReader, prefix: str, *, rate: float, delay: float, cutoff: float,
-             misalignment: np.ndarray, k: int, rng_range=None) -> ChannelSpec:
+             misalignment: np.ndarray, k: int, rng_range: float | None = None) -> ChannelSpec:
     p = f"{prefix}_" if prefix else ""
     if rng_range is None:
         rg = rd.float(f"{p}range", lo=0.0, lo_open=True)
@@ -385,7 +391,7 @@ def _channel(rd: ParamReader, prefix: str, *, rate: float, delay: float, cutoff:
         misalignment=misalignment, cutoff=cutoff, order=2, delay=delay)
 
 
-def validate_sensors(vehicle: Vehicle) -> tuple:
+def validate_sensors(vehicle: Vehicle) -> tuple[SensorSpec, ...]:
     """Validate the vehicle's ``[[sensors]]`` and return their specs (in file order).
 
     Kinds and parameters (units in brackets; see the default vehicle file):

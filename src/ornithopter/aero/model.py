@@ -82,7 +82,7 @@ class AeroTables(NamedTuple):
 
 @njit(cache=True)
 def wind_in_bodies_k(R_fb: np.ndarray, C_nb: np.ndarray, wind_ned: np.ndarray) -> np.ndarray:
-    """Wind (3,) NED -> each body's axes (n_b, 3): ``R_fb[b]^T C_nb^T w`` [m/s].
+    """Wind ``wind_ned`` (3,) [m/s] -> each body's axes (n_b, 3): ``R_fb[b]^T C_nb^T w``.
 
     ``R_fb`` (n_b, 3, 3): body orientations in the fuselage frame (``body_poses_k``);
     ``C_nb`` (3, 3): fuselage to NED (DESIGN.md).
@@ -221,7 +221,21 @@ class AeroModel:
     def wrenches(self, body_vel: np.ndarray, *, rho: float, wind_b: np.ndarray | None = None,
                  phase: float = 0.0, wing_angle: float = 0.0,
                  wing_rate: float = 0.0) -> np.ndarray:
-        """Per-body wrenches (n_b, 6) [N, N m]; see :func:`aero_wrenches_k`."""
+        """Per-body wrenches (n_b, 6) [N, N m] (validated wrapper of :func:`aero_wrenches_k`).
+
+        Parameters
+        ----------
+        body_vel : (n_b, 6)
+            Body-frame-origin velocity [m/s] and angular velocity [rad/s], body axes.
+        rho : float
+            Air density [kg/m^3].
+        wind_b : (n_b, 3), optional
+            Wind in body axes [m/s] (default still air).
+        phase : float
+            Stroke phase [-] (wing twist).
+        wing_angle, wing_rate : float
+            Mean wing angle [rad] and rate [rad/s] (regression models).
+        """
         bv, wb = self._check(body_vel, wind_b)
         if not (np.isfinite(rho) and rho >= 0):
             raise ModelError(f"rho must be non-negative, got {rho}")
@@ -257,7 +271,8 @@ class AeroModel:
                          p[:, 8])
 
     def added_mass(self, *, rho: float) -> np.ndarray:
-        """Added-mass matrices (n_b, 6, 6) of the strip wings [kg, kg m, kg m^2].
+        """Added-mass matrices (n_b, 6, 6) of the strip wings [kg, kg m, kg m^2] at air
+        density ``rho`` [kg/m^3].
 
         See :func:`ornithopter.aero.strip.strip_added_mass_k` and the strip module notes
         on how the flight model includes them (mass matrix and bias, no implicit loop).
@@ -369,7 +384,7 @@ def _regression_rows(rd: ParamReader) -> tuple[np.ndarray, np.ndarray, np.ndarra
             f = f"coefficients.{out_name}.{key}"
             try:
                 exps = tuple(int(e) for e in parse_terms(str(key)))
-            except ValueError as exc:
+            except ModelError as exc:
                 raise rd.fail(f, str(exc)) from None
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value):

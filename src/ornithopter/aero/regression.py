@@ -30,6 +30,8 @@ import re
 import numpy as np
 from numba import njit
 
+from ornithopter.errors import ModelError
+
 __all__ = [
     "OUTPUTS",
     "REGRESSORS",
@@ -43,9 +45,9 @@ _FACTOR = re.compile(r"^([A-Za-z_]+)(?:\^([0-9]+))?$")
 
 
 def parse_terms(key: str) -> np.ndarray:
-    """Exponents (len(REGRESSORS),) of a term written like ``"1"``, ``"alpha^2*V"``.
+    """Exponents (len(REGRESSORS),) of the term ``key``, written like ``"1"``, ``"alpha^2*V"``.
 
-    Raises ValueError with the reason on a malformed term or an unknown regressor.
+    Raises ModelError with the reason on a malformed term or an unknown regressor.
     """
     exps = np.zeros(len(REGRESSORS), dtype=np.int64)
     text = key.replace(" ", "")
@@ -54,13 +56,13 @@ def parse_terms(key: str) -> np.ndarray:
     for factor in text.split("*"):
         m = _FACTOR.match(factor)
         if not m:
-            raise ValueError(f"malformed term {key!r}")
+            raise ModelError(f"malformed term {key!r}")
         name, power = m.group(1), int(m.group(2) or 1)
         if name not in REGRESSORS:
-            raise ValueError(f"unknown regressor {name!r} in {key!r} "
+            raise ModelError(f"unknown regressor {name!r} in {key!r} "
                              f"(known: {', '.join(REGRESSORS)})")
         if power < 1:
-            raise ValueError(f"power must be >= 1 in {key!r}")
+            raise ModelError(f"power must be >= 1 in {key!r}")
         exps[REGRESSORS.index(name)] += power
     return exps
 
@@ -72,8 +74,11 @@ def regression_loads_k(r_body: np.ndarray, r_geo: np.ndarray, r_exp: np.ndarray,
                        wing_rate: float) -> np.ndarray:
     """Compiled regression-model loads.
 
-    ``r_geo[i]`` = (r_ref (3) [m], S [m^2], l [m], normalized-rates flag);
-    ``r_exp[i, t]`` exponents of term t; ``r_coef[i, t]`` its 6 coefficients.
+    ``r_body`` (n_r,) body of each model; ``r_geo[i]`` = (r_ref (3) [m], S [m^2], l [m],
+    normalized-rates flag); ``r_exp[i, t]`` exponents of term t; ``r_coef[i, t]`` its 6
+    coefficients; ``r_nterm[i]`` number of terms; ``body_vel`` (n_b, 6) [m/s, rad/s] and
+    ``wind_b`` (n_b, 3) [m/s] in body axes; ``rho`` [kg/m^3]; ``wing_angle`` [rad] and
+    ``wing_rate`` [rad/s] (mean of the wings).
 
     Returns
     -------

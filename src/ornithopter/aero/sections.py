@@ -40,6 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ornithopter.errors import ModelError
+
 __all__ = [
     "N_SECTION",
     "SectionCoefficients",
@@ -60,8 +62,9 @@ def section_sincos_k(sa: float, ca: float, a: float, cos_a0: float, sin_a0: floa
                      k: float) -> tuple[float, float, float]:
     """Compiled section coefficients from ``sin(alpha)``, ``cos(alpha)`` (no trig calls).
 
-    ``s_lo = sin(alpha_s - d)``, ``s_hi = sin(alpha_s + d)``, ``cos_a0``/``sin_a0`` of the
-    zero-lift angle; the other arguments as in :func:`section_coefficients_k`.
+    ``sa``, ``ca`` = sin, cos of alpha; ``a`` lift slope [1/rad]; ``cos_a0``/``sin_a0`` of
+    the zero-lift angle; ``cd0``, ``cd90`` drag coefficients; ``s_lo = sin(alpha_s - d)``,
+    ``s_hi = sin(alpha_s + d)``; ``cm0`` attached moment; ``k`` lift-dependent drag factor.
     Returns (C_L, C_D, C_m about the quarter chord).
     """
     x = (abs(sa) - s_lo) / (s_hi - s_lo)
@@ -107,9 +110,12 @@ class SectionCoefficients:
 
 
 def helmbold_slope(aspect_ratio: float, *, a0: float = 2.0 * np.pi) -> float:
-    """Finite-wing lift slope [1/rad] from the section slope ``a0`` (Helmbold; Anderson 5.81)."""
+    """Finite-wing lift slope [1/rad] at ``aspect_ratio`` from the section slope ``a0``.
+
+    Helmbold's formula (Anderson eq. 5.81), see the module docstring.
+    """
     if not (np.isfinite(aspect_ratio) and aspect_ratio > 0):
-        raise ValueError(f"aspect_ratio must be positive, got {aspect_ratio}")
+        raise ModelError(f"aspect_ratio must be positive, got {aspect_ratio}")
     x = a0 / (np.pi * aspect_ratio)
     return float(a0 / (np.sqrt(1.0 + x * x) + x))
 
@@ -159,7 +165,7 @@ def section_coefficients(
     Equations and sources in the module docstring.
     """
     if not (0.0 < stall_width < alpha_stall and alpha_stall + stall_width < np.pi / 2):
-        raise ValueError("need 0 < stall_width < alpha_stall and alpha_stall + stall_width "
+        raise ModelError("need 0 < stall_width < alpha_stall and alpha_stall + stall_width "
                          "< pi/2")
     al = np.asarray(alpha, dtype=float)
     par = np.array([lift_slope, alpha_zero, cd0, cd90, alpha_stall, stall_width, cm0, k_drag])

@@ -171,7 +171,8 @@ def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.nda
                          out: np.ndarray) -> None:
     """Add the strips' wrenches about each body origin to ``out`` (n_b, 6) (no allocation).
 
-    ``out`` is the caller's scratch buffer; the kernel writes nothing else.
+    Arguments ``s_body``, ``s_tab``, ``body_vel``, ``wind_b``, ``rho``, ``phase`` as in
+    :func:`strip_loads_k`; ``out`` is the caller's scratch buffer, nothing else is written.
     """
     cph = math.cos(2.0 * math.pi * phase)
     sph = math.sin(2.0 * math.pi * phase)
@@ -194,6 +195,8 @@ def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.nda
 def strip_added_mass_k(s_body: np.ndarray, s_tab: np.ndarray, rho: float,
                        n_bodies: int) -> np.ndarray:
     """Compiled added-mass matrices (n_bodies, 6, 6) in body axes about the body origin.
+
+    ``s_body``, ``s_tab``: the strip table (:func:`strip_loads_k`); ``rho`` [kg/m^3].
 
     For each strip with added mass: ``m_a = rho pi c^2 dy / 4`` on the row vector
     ``j = [e_n, r_mid x e_n]`` (normal velocity of the mid-chord point) and

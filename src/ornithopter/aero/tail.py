@@ -85,6 +85,10 @@ def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
                   wind_b: np.ndarray, rho: float) -> np.ndarray:
     """Compiled flat-plate loads.
 
+    ``p_body`` (n_p,) body of each plate, ``p_tab`` (n_p, N_PLATE) packed plate table
+    (``PLATE_COLS``), ``body_vel`` (n_b, 6) [m/s, rad/s] and ``wind_b`` (n_b, 3) [m/s] in
+    body axes, ``rho`` [kg/m^3].
+
     Returns
     -------
     (n_p, 9) float
@@ -106,7 +110,11 @@ def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
 @njit(cache=True)
 def plate_wrenches_add_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
                          wind_b: np.ndarray, rho: float, out: np.ndarray) -> None:
-    """Add the plates' wrenches about each body origin to ``out`` (n_b, 6) (no allocation)."""
+    """Add the plates' wrenches about each body origin to ``out`` (n_b, 6) (no allocation).
+
+    Arguments ``p_body``, ``p_tab``, ``body_vel``, ``wind_b``, ``rho`` as in
+    :func:`plate_loads_k`.
+    """
     for k in range(p_tab.shape[0]):
         b = p_body[k]
         fx, fy, fz, mx, my, mz, _, _, _ = _plate_one(

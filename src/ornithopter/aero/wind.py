@@ -155,7 +155,7 @@ def _vector3(value, name: str) -> np.ndarray:
 
 
 def constant_wind(wind_ned) -> WindField:
-    """A constant wind, NED components [m/s] (e.g. ``(-3, 0, 0)`` blows from the north)."""
+    """A constant wind ``wind_ned``, NED components [m/s] (``(-3, 0, 0)``: from the north)."""
     return WindField(0.0, 1.0, _vector3(wind_ned, "wind_ned")[None, :])
 
 
@@ -257,6 +257,7 @@ def dryden_psd(omega: np.ndarray, *, sigma: float, length: float, airspeed: floa
                component: str) -> np.ndarray:
     """One-sided Dryden spectrum Phi(omega) [(m/s)^2 / (rad/s)] (MIL-F-8785C Table IV).
 
+    ``omega`` [rad/s]; ``sigma`` [m/s] intensity, ``length`` [m] scale, ``airspeed`` [m/s];
     ``component`` is "u" (longitudinal form) or "v"/"w" (lateral/vertical form);
     ``integral_0^inf Phi d omega = sigma**2``.
     """
