@@ -132,6 +132,8 @@ def test_delayed_controller_at_avionics_rate():
     naive = discrete_controller(ltp, np.eye(2), 1.0, rate=rate, delay=tau,
                                 account_for_delay=False)
     assert np.trace(ctl.cost[0]) <= np.trace(naive.cost[0]) + 1e-9
+    np.testing.assert_array_equal(ctl.gain_at_phase(3.5 / K), ctl.gains[3])
+    np.testing.assert_array_equal(ctl.gain_at_phase(1.0 + 0.5 / K), ctl.gains[0])
     sat = discrete_controller(ltp, np.eye(2), 1.0, rate=rate, delay=tau, u_min=-0.1, u_max=0.1)
     assert np.all(np.abs(sat.command(0, np.array([50.0, 50.0]))) <= 0.1)
 

@@ -82,6 +82,19 @@ class DiscreteController:
         """Index k of the last sample at or before t [s] (samples at t0 + k dt)."""
         return int(np.floor((float(t) - t0) / self.dt + 1e-9))
 
+    def gain_at_phase(self, phase: float) -> NDArray[np.float64]:
+        """The gain scheduled on the stroke phase ∈ [0, 1): that of sample ⌊phase · K⌋.
+
+        For running the design on a controller whose clock is not synchronous with the
+        stroke (the phase comes from the wing-angle sensor): an approximation of the
+        synchronous design, whose closed loop is then not exactly periodic.
+        """
+        ph = float(phase)
+        if not np.isfinite(ph):
+            raise ModelError(f"phase must be finite, got {phase}")
+        k = int(np.floor(np.mod(ph, 1.0) * self.n_samples)) % self.n_samples
+        return self.gains[k]
+
     def command(
         self, k: int, x: ArrayLike, u_prev: ArrayLike | None = None
     ) -> NDArray[np.float64]:
