@@ -4,6 +4,24 @@ identified regression models.
 The numerical loads are compiled kernels with array inputs (``*_k``) so that the flight
 model's compiled right-hand side can call them; the Python functions around them build the
 tables from a :class:`~ornithopter.vehicle.Vehicle` and validate its parameters.
+
+How a compiled right-hand side uses this package (one evaluation at time t)::
+
+    aero = build_aero(veh)                      # once: validated, packed, immutable
+    wind = dryden_turbulence(...) + constant_wind(...)   # once, seeded, on a time grid
+    # inside the RHS (all njit):
+    R, o = body_poses_k(tree, theta)            # multibody: body orientations in fuselage
+    bv = body_velocities_k(tree, theta, v)      # multibody: (n_b, 6) twists, body axes
+    w_ned = wind_at_k(wind.t0, wind.dt, wind.values, t)
+    wb = wind_in_bodies_k(R, C_nb, w_ned)       # wind in each body's axes
+    rho = isa_density_k(h0 - z_ned)
+    W = aero_wrenches_k(aero.tables, bv, wb, rho, phase, wing_angle, wing_rate)
+    a = generalized_force_k(tree, theta, W)     # multibody: sum_b J_b^T [F; M]
+
+With ``added_mass = true`` on a strip wing, also (once per density) ``Ma =
+aero.added_mass(rho=...)`` and per evaluation ``added_mass_terms_k(Ma, J, dJ, v)`` with
+the multibody ``body_jacobians_k`` / ``jacobian_derivatives_k``: add ``M_add`` to the mass
+matrix and ``b_add`` to the bias (see :mod:`ornithopter.aero.strip`).
 """
 
 from __future__ import annotations
