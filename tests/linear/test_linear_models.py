@@ -137,3 +137,19 @@ def test_unstable_mode_time_to_double_and_unnamed_states():
     up = next(m for m in ms if m.eigenvalue.real > 0)
     assert up.time_to_double == pytest.approx(np.log(2) / 0.5) and up.time_to_half is None
     assert up.damping == pytest.approx(-1.0)
+
+
+def test_phase_and_time_forms_have_the_same_monodromy():
+    from ornithopter.linear import floquet
+
+    case, ltp = _ltp(16)
+    ph = ltp.in_phase()
+    assert ph.independent_variable == "phase" and ph.period == 1.0
+    np.testing.assert_allclose(ph.A, ltp.A * case["T"])
+    M_t = floquet(ltp, n_steps=100).monodromy
+    M_p = floquet(ph, n_steps=100).monodromy
+    np.testing.assert_allclose(M_p, M_t, rtol=1e-12, atol=1e-12)
+    back = ph.in_time(case["T"])
+    np.testing.assert_allclose(back.A, ltp.A, rtol=1e-14)
+    with pytest.raises(ModelError):
+        ltp.in_time(2 * case["T"])

@@ -430,6 +430,41 @@ class LTPModel:
             output_names=self.output_names,
         )
 
+    def in_phase(self) -> LTPModel:
+        """The same model with the stroke phase φ = t / T ∈ [0, 1) as independent variable.
+
+        dx/dφ = T A x + T B u (chain rule); period 1. The monodromy, hence the
+        multipliers, are unchanged; exponents scale by T.
+        """
+        if self.independent_variable == "phase":
+            return self
+        return self._rescaled(self.period, 1.0, "phase")
+
+    def in_time(self, period: float) -> LTPModel:
+        """A phase model in time at a frozen period T [s]: A_t = A_φ / T, B_t = B_φ / T."""
+        if self.independent_variable == "time":
+            if not np.isclose(period, self.period, rtol=1e-12):
+                raise ModelError(f"model is already in time with period {self.period}")
+            return self
+        T = float(period)
+        if not (np.isfinite(T) and T > 0):
+            raise ModelError(f"period must be positive, got {period}")
+        return self._rescaled(1.0 / T, T, "time")
+
+    def _rescaled(self, factor: float, period: float, variable: str) -> LTPModel:
+        return LTPModel(
+            self.A * factor,
+            self.B * factor,
+            period,
+            self.C,
+            self.D,
+            state_names=self.state_names,
+            input_names=self.input_names,
+            output_names=self.output_names,
+            independent_variable=variable,  # type: ignore[arg-type]
+            interpolation=self.interpolation,
+        )
+
     def frozen(self, t: float) -> LinearModel:
         """The LTI model with A(t), B(t), C(t), D(t) frozen at one time t (interpolated)."""
         return LinearModel(
