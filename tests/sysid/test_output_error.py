@@ -245,7 +245,7 @@ def test_nonlinear_pendulum_identification():
     t = np.arange(300) * 0.02
     u = np.sign(np.sin(2 * np.pi * 0.4 * t))
     truth = np.array([9.0, 0.4, 3.0])
-    nl = NonlinearStateSpaceModel(f, h, 2, 3, names=("w2", "c", "b"), substeps=2)
+    nl = NonlinearStateSpaceModel(f, h, 2, 3, names=("w2", "c", "b"))
     man0 = Manoeuvre(t, u, np.zeros((t.size, 2)), x0=np.array([0.8, 0.0]))
     y = nl.simulate(truth, man0)
     assert np.max(np.abs(y[:, 0])) > 0.5  # large angles: the sine matters
