@@ -95,7 +95,8 @@ def test_several_manoeuvres_with_initial_states_and_biases():
         np.testing.assert_allclose(res.x0[k], x0s[k], atol=1e-9)
         np.testing.assert_allclose(res.bias[k], biases[k], atol=1e-9)
     assert res.cov.shape == (4 + 2 * 4, 4 + 2 * 4)
-    assert "converged" in res.report()
+    assert "converged" in res.report() and "Theil" in res.report()
+    assert np.all(res.fit.r2 > 1 - 1e-12) and np.all(res.fit.theil < 1e-6)
 
 
 def test_bounds_are_respected():

@@ -190,3 +190,32 @@ def test_projection_bias_matrix_equals_dense_traces(n, lags):
         Pm = P @ toeplitz(e) @ P
         dense[:, m] = [np.trace(Pm, offset=k) / n for k in range(lags)]
     np.testing.assert_allclose(projection_bias_matrix(X, lags), dense, atol=1e-14)
+
+
+def test_fit_statistics_closed_forms():
+    from ornithopter.sysid import fit_statistics
+
+    z = np.array([1.0, 2.0, 3.0, 4.0])
+    y = np.array([1.0, 2.0, 3.0, 5.0])
+    st = fit_statistics(z, y)
+    assert st.r2[0] == pytest.approx(1 - 1 / 5)  # SSE 1, SST 5
+    assert st.rms[0] == pytest.approx(0.5)
+    assert st.theil[0] == pytest.approx(0.5 / (np.sqrt(30 / 4) + np.sqrt(39 / 4)))
+    perfect = fit_statistics(np.c_[z, -z], np.c_[z, -z])
+    np.testing.assert_array_equal(perfect.theil, [0.0, 0.0])
+    assert fit_statistics(z, -z).theil[0] == pytest.approx(1.0)  # opposite sign: U = 1
+
+
+def test_residual_diagnostics_white_and_ar1():
+    from ornithopter.sysid import residual_diagnostics
+
+    rng = np.random.default_rng(21)
+    white = rng.standard_normal(4000)
+    d = residual_diagnostics(white, max_lag=100)
+    assert d.band == pytest.approx(1.959964 / np.sqrt(4000))
+    assert d.fraction_outside < 0.12
+    ar = lfilter([1.0], [1.0, -0.6], rng.standard_normal(4000))
+    d2 = residual_diagnostics(ar, max_lag=10)
+    assert d2.rho[1] == pytest.approx(0.6, abs=0.05)  # AR(1): rho(k) = phi^k
+    assert d2.rho[2] == pytest.approx(0.36, abs=0.06)
+    assert d2.fraction_outside > 0.5

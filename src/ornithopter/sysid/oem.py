@@ -38,6 +38,7 @@ from ornithopter.errors import (
     ModelError,
 )
 from ornithopter.sysid._colour import auto_lag
+from ornithopter.sysid.regression import FitStatistics, fit_statistics
 
 __all__ = [
     "LinearStateSpaceModel",
@@ -491,6 +492,9 @@ class OutputErrorResult:
         Parameter names.
     correlation : ndarray (n_q, n_q)
         Correlation of the estimates.
+    fit : FitStatistics
+        R², RMS error and Theil's inequality coefficient per output, all manoeuvres
+        pooled.
     """
 
     theta: np.ndarray
@@ -511,6 +515,7 @@ class OutputErrorResult:
     levenberg_steps: int
     names: tuple[str, ...]
     correlation: np.ndarray
+    fit: FitStatistics
 
     def report(self) -> str:
         """A convergence report and the parameter table."""
@@ -525,6 +530,8 @@ class OutputErrorResult:
             pct = 100 * self.std_err_corrected[i] / abs(self.theta[i]) if self.theta[i] else np.inf
             lines.append(f"{n:<12} {self.theta[i]:>13.5e} {self.std_err[i]:>11.4e} "
                          f"{self.std_err_corrected[i]:>11.4e} {pct:>7.2f}")
+        lines.append("outputs: R^2 [%] " + " ".join(f"{100 * r:.2f}" for r in self.fit.r2)
+                     + "   Theil U " + " ".join(f"{u:.4f}" for u in self.fit.theil))
         return "\n".join(lines)
 
 
@@ -929,4 +936,5 @@ def output_error(
         levenberg_steps=lev_steps,
         names=label,
         correlation=cov / np.outer(sd, sd),
+        fit=fit_statistics(np.vstack([m.y for m in mans]), np.vstack(ys)),
     )

@@ -17,7 +17,15 @@ import numpy as np
 from ornithopter.errors import IdentificationError, IllConditionedWarning
 from ornithopter.sysid._colour import coloured_middle
 
-__all__ = ["LesqResult", "format_table", "lesq"]
+__all__ = [
+    "FitStatistics",
+    "LesqResult",
+    "ResidualDiagnostics",
+    "fit_statistics",
+    "format_table",
+    "lesq",
+    "residual_diagnostics",
+]
 
 
 @dataclass(frozen=True)
@@ -305,3 +313,109 @@ def format_table(
         f"N = {fit.n_samples}   cond = {fit.condition_number:.3g}   std err: {kind}"
     )
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class FitStatistics:
+    """Goodness of fit of a model output to a measurement (per output channel).
+
+    Attributes
+    ----------
+    r2 : ndarray (n_y,)
+        Coefficient of determination 1 − Σ(z − y)²/Σ(z − z̄)² [fraction].
+    rms : ndarray (n_y,)
+        Root-mean-square error sqrt(mean((z − y)²)) [unit of z].
+    theil : ndarray (n_y,)
+        Theil's inequality coefficient
+        U = rms(z − y) / (rms(z) + rms(y)), 0 (perfect) .. 1 (Theil 1961; used for model
+        validation by Klein & Morelli 2006 §5.5 and by Grauer & Hubbard).
+    """
+
+    r2: np.ndarray
+    rms: np.ndarray
+    theil: np.ndarray
+
+
+def fit_statistics(z: np.ndarray, y: np.ndarray) -> FitStatistics:
+    """R², RMS error and Theil's inequality coefficient of a fit.
+
+    Parameters
+    ----------
+    z : ndarray (N,) or (N, n_y)
+        Measurements.
+    y : ndarray, same shape as ``z``
+        Model outputs.
+
+    Returns
+    -------
+    FitStatistics
+        Arrays of length n_y (1 for 1-D input).
+    """
+    z = np.asarray(z, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if z.shape != y.shape or z.ndim not in (1, 2) or z.shape[0] < 2:
+        raise IdentificationError(f"z and y must have the same (N,) or (N, n_y) shape: "
+                                  f"{z.shape}, {y.shape}")
+    if z.ndim == 1:
+        z, y = z[:, None], y[:, None]
+    e = z - y
+    sst = np.sum((z - z.mean(axis=0)) ** 2, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = 1.0 - np.sum(e**2, axis=0) / sst
+        rms = np.sqrt(np.mean(e**2, axis=0))
+        theil = rms / (np.sqrt(np.mean(z**2, axis=0)) + np.sqrt(np.mean(y**2, axis=0)))
+    return FitStatistics(r2=r2, rms=rms, theil=theil)
+
+
+@dataclass(frozen=True)
+class ResidualDiagnostics:
+    """Whiteness check of residuals.
+
+    Attributes
+    ----------
+    lags : ndarray (L+1,)
+        Lags 0..L [samples].
+    rho : ndarray (L+1,) or (L+1, n_y)
+        Normalised autocorrelation R(k)/R(0).
+    band : float
+        The 95 % band ±1.96/sqrt(N) of white noise (Box & Jenkins).
+    fraction_outside : float or ndarray
+        Fraction of lags 1..L with |rho| beyond the band (about 0.05 for white residuals).
+    """
+
+    lags: np.ndarray
+    rho: np.ndarray
+    band: float
+    fraction_outside: float | np.ndarray
+
+
+def residual_diagnostics(residuals: np.ndarray, *, max_lag: int = 50) -> ResidualDiagnostics:
+    """Normalised residual autocorrelation with the white-noise band.
+
+    Parameters
+    ----------
+    residuals : ndarray (N,) or (N, n_y)
+        Residual sequences.
+    max_lag : int, default 50
+        Largest lag L (at most N − 1).
+
+    Returns
+    -------
+    ResidualDiagnostics
+    """
+    from ornithopter.sysid._colour import autocorrelation
+
+    v = np.asarray(residuals, dtype=float)
+    if v.ndim not in (1, 2) or v.shape[0] < 3 or not np.all(np.isfinite(v)):
+        raise IdentificationError("residuals must be finite, (N,) or (N, n_y) with N >= 3")
+    if int(max_lag) != max_lag or max_lag < 1:
+        raise IdentificationError(f"max_lag must be a positive integer; got {max_lag!r}")
+    n = v.shape[0]
+    lag = min(int(max_lag), n - 1)
+    r = autocorrelation(v - v.mean(axis=0))[: lag + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = r / r[0]
+    band = 1.959964 / np.sqrt(n)
+    out = np.mean(np.abs(rho[1:]) > band, axis=0)
+    return ResidualDiagnostics(lags=np.arange(lag + 1), rho=rho, band=float(band),
+                               fraction_outside=float(out) if v.ndim == 1 else out)
