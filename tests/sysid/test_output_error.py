@@ -265,3 +265,15 @@ def test_manoeuvre_from_flight_log():
     np.testing.assert_array_equal(man.u[:, 0], u[t >= 1.0])
     with pytest.raises(IdentificationError, match="no channel"):
         Manoeuvre.from_log(log, ["rudder"], ["q"])
+
+
+def test_full_noise_covariance_is_estimated():
+    t, u, x = _record(n=2000, dt=0.005)
+    R = np.array([[4e-6, 3e-6], [3e-6, 9e-6]])  # correlated output noise
+    L = np.linalg.cholesky(R)
+    z = x + np.random.default_rng(9).standard_normal(x.shape) @ L.T
+    res = output_error(MODEL, Manoeuvre(t, u, z), TRUE * 1.1, noise_cov="full")
+    np.testing.assert_allclose(res.noise_cov, R, rtol=0.1)
+    assert np.all(np.abs(res.theta - TRUE) < 4 * res.std_err)
+    diag = output_error(MODEL, Manoeuvre(t, u, z), TRUE * 1.1)
+    assert diag.noise_cov[0, 1] == 0.0
