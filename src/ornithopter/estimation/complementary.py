@@ -61,7 +61,6 @@ def _cf_kernel(t, gyro, acc, mag, win_end, w_old, w_new, w_prev, dt_med, q0, b0,
     q = q0.copy()
     b = b0.copy()
     qg = q0.copy()
-    bg = np.zeros(3)
     P = np.zeros((6, 6))
     Phi, A66 = np.empty((6, 6)), np.empty((6, 6))
     tmp4, dq = np.empty(4), np.empty(4)
@@ -74,10 +73,11 @@ def _cf_kernel(t, gyro, acc, mag, win_end, w_old, w_new, w_prev, dt_med, q0, b0,
     for k in range(n):
         if k > 0:
             dt = t[k] - t[k - 1]
-            for i in range(3):
-                bg[i] = b[i]
-            _predict(qg, bg, P, gyro[k - 1], gyro[k], dt, 0.0, 0.0, Phi, tmp4, dq, A66)
             _predict(q, b, P, gyro[k - 1], gyro[k], dt, 0.0, 0.0, Phi, tmp4, dq, A66)
+            qmul(qg, dq, tmp4)  # the gyro-only track takes the same increment
+            for i in range(4):
+                qg[i] = tmp4[i]
+            qnormalize(qg)
         dcm_from_q(qg, Cg)
         if w_old[k] > 0.0:
             _accumulate(sumf, Cg, acc[k], w_old[k])
@@ -262,10 +262,12 @@ class ComplementaryFilter:
         wk = np.asarray(gyro, dtype=float).reshape(3)
         tmp4, dq, P, S = np.empty(4), np.empty(4), np.zeros((6, 6)), np.empty((6, 6))
         if self._last is not None:
-            _predict(self._qg, self._b.copy(), P, self._last, wk, float(dt), 0.0, 0.0, S, tmp4,
-                     dq, np.empty((6, 6)))
             _predict(self._q, self._b, P, self._last, wk, float(dt), 0.0, 0.0, S, tmp4, dq,
                      np.empty((6, 6)))
+            qg = np.empty(4)
+            qmul(self._qg, dq, qg)
+            qnormalize(qg)
+            self._qg = qg
         self._last = wk
         C, Cg = np.empty((3, 3)), np.empty((3, 3))
         dcm_from_q(self._qg, Cg)

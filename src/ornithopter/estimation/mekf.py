@@ -17,9 +17,10 @@ Propagation over Δt with the midpoint rate ω̂ = ½(ω_m,k + ω_m,k+1) − β�
 (Crassidis & Junkins 2012, §7.2.1, the discrete process noise of the Farrenkopf model).
 
 Vector measurement y = C_bn r + v of a NED reference r: ŷ = Ĉ_bn r and
-H = [[ŷ×], 0] for the body-frame error (C_true = Ĉ (I + [δθ×])). Update in Joseph form,
-then q̂ ← q̂ ⊗ exp(½ δθ), β̂ ← β̂ + δβ (the multiplicative reset). Innovations with a
-normalised squared size νᵀS⁻¹ν above the χ²₃ gate are rejected and counted.
+H = [[ŷ×], 0] for the body-frame error (C_true = Ĉ (I + [δθ×])). Covariance update in
+the symmetric form P − K S Kᵀ (symmetrised), then q̂ ← q̂ ⊗ exp(½ δθ), β̂ ← β̂ + δβ (the
+multiplicative reset). Innovations with a normalised squared size νᵀS⁻¹ν above the χ²₃
+gate are rejected and counted.
 
 **Reference vector under flapping.** The accelerometer measures specific force
 f = a − g; mid-stroke the periodic heave acceleration (tens of m/s²) swamps gravity, so f
@@ -65,7 +66,8 @@ _GATE = 21.107561
 
 @njit(cache=True)
 def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
-    """Propagate (q, b, P) over dt with gyro samples w0, w1; writes Φ."""
+    """Propagate (q, b, P) over dt with gyro samples w0, w1; writes Φ and leaves the
+    attitude increment exp(½ ω̂ dt) in dq (A66 is scratch)."""
     wx = 0.5 * (w0[0] + w1[0]) - b[0]
     wy = 0.5 * (w0[1] + w1[1]) - b[1]
     wz = 0.5 * (w0[2] + w1[2]) - b[2]
@@ -74,8 +76,8 @@ def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
     for i in range(4):
         q[i] = tmp4[i]
     qnormalize(q)
-    # Phi = [[dR^T, -dt I], [0, I]]
-    C = np.empty((3, 3))
+    # Phi = [[A, -dt I], [0, I]] with A = dR^T
+    C = A66  # scratch: C in A66[:3, :3]
     dcm_from_q(dq, C)
     for i in range(6):
         for j in range(6):
@@ -85,72 +87,92 @@ def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
             Phi[i, j] = C[j, i]
         Phi[i, 3 + i] = -dt
         Phi[3 + i, 3 + i] = 1.0
-    # P = Phi P Phi^T + Q   (A66 = Phi P)
-    for i in range(6):
-        for j in range(6):
-            s = 0.0
-            for k in range(6):
-                s += Phi[i, k] * P[k, j]
-            A66[i, j] = s
-    for i in range(6):
-        for j in range(i, 6):
-            s = 0.0
-            for k in range(6):
-                s += A66[i, k] * Phi[j, k]
-            P[i, j] = s
-            P[j, i] = s
+    # block form of Phi P Phi^T + Q:
+    #   P11' = A P11 A^T - dt (A P12 + P21 A^T) + dt^2 P22,  P12' = A P12 - dt P22
+    AP11 = A66[3:, :3]
+    AP12 = A66[3:, 3:]
+    for i in range(3):
+        for j in range(3):
+            s1 = 0.0
+            s2 = 0.0
+            for k in range(3):
+                s1 += Phi[i, k] * P[k, j]
+                s2 += Phi[i, k] * P[k, 3 + j]
+            AP11[i, j] = s1
+            AP12[i, j] = s2
     q11 = sv2 * dt + su2 * dt**3 / 3.0
     q12 = -su2 * dt**2 / 2.0
     q22 = su2 * dt
     for i in range(3):
-        P[i, i] += q11
-        P[i, 3 + i] += q12
-        P[3 + i, i] += q12
+        for j in range(i, 3):
+            s1 = 0.0
+            for k in range(3):
+                s1 += AP11[i, k] * Phi[j, k]
+            v = s1 - dt * (AP12[i, j] + AP12[j, i]) + dt * dt * P[3 + i, 3 + j]
+            if i == j:
+                v += q11
+            P[i, j] = v
+            P[j, i] = v
+    for i in range(3):
+        for j in range(3):
+            v = AP12[i, j] - dt * P[3 + i, 3 + j]
+            if i == j:
+                v += q12
+            P[i, 3 + j] = v
+            P[3 + j, i] = v
         P[3 + i, 3 + i] += q22
 
 
 @njit(cache=True)
-def _update(q, b, P, nu, h, rvar, gate, tmp4, dq):
+def _update(q, b, P, nu, h, rvar, gate, tmp4, dq, work):
     """Vector update with innovation nu (3,), attitude sensitivity h (3, 3) and isotropic
-    variance rvar. Returns the normalised innovation squared (negative if rejected)."""
-    # PHt = P[:, :3] h^T  (6x3), S = h P11 h^T + R
-    PHt = np.empty((6, 3))
+    variance rvar; covariance in the symmetric form P − K S Kᵀ. Returns the normalised
+    innovation squared (negative if rejected by the gate). ``work`` is (4, 6, 3) scratch."""
+    PHt = work[0]
+    S = work[1, :3]
+    Si = work[1, 3:]
+    K = work[2]
+    dx = work[3, :, 0]
     for i in range(6):
         for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += P[i, k] * h[j, k]
-            PHt[i, j] = s
-    S = np.empty((3, 3))
+            PHt[i, j] = P[i, 0] * h[j, 0] + P[i, 1] * h[j, 1] + P[i, 2] * h[j, 2]
     for i in range(3):
         for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += h[i, k] * PHt[k, j]
-            S[i, j] = s
+            S[i, j] = h[i, 0] * PHt[0, j] + h[i, 1] * PHt[1, j] + h[i, 2] * PHt[2, j]
         S[i, i] += rvar
-    Si = np.linalg.inv(S)
+    # symmetric 3x3 inverse by the adjugate
+    a00 = S[1, 1] * S[2, 2] - S[1, 2] * S[2, 1]
+    a01 = S[0, 2] * S[2, 1] - S[0, 1] * S[2, 2]
+    a02 = S[0, 1] * S[1, 2] - S[0, 2] * S[1, 1]
+    det = S[0, 0] * a00 + S[1, 0] * a01 + S[2, 0] * a02
+    if not (det > 0.0):
+        return -np.inf
+    Si[0, 0] = a00 / det
+    Si[0, 1] = a01 / det
+    Si[0, 2] = a02 / det
+    Si[1, 1] = (S[0, 0] * S[2, 2] - S[0, 2] * S[2, 0]) / det
+    Si[1, 2] = (S[0, 2] * S[1, 0] - S[0, 0] * S[1, 2]) / det
+    Si[2, 2] = (S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]) / det
+    Si[1, 0] = Si[0, 1]
+    Si[2, 0] = Si[0, 2]
+    Si[2, 1] = Si[1, 2]
     nis = 0.0
     for i in range(3):
         for j in range(3):
             nis += nu[i] * Si[i, j] * nu[j]
     if not (nis <= gate):
         return -max(nis, 0.0) if np.isfinite(nis) else -np.inf
-    K = PHt @ Si
-    dx = K @ nu
-    # Joseph form: P = (I - K H) P (I - K H)^T + R K K^T, with H = [h, 0]
-    IKH = np.eye(6)
     for i in range(6):
         for j in range(3):
-            s = 0.0
-            for k in range(3):
-                s += K[i, k] * h[k, j]
-            IKH[i, j] -= s
-    A = IKH @ P
-    Pn = A @ IKH.T + rvar * (K @ K.T)
+            K[i, j] = PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
     for i in range(6):
-        for j in range(6):
-            P[i, j] = 0.5 * (Pn[i, j] + Pn[j, i])
+        dx[i] = K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
+    # P -= K S K^T = K PHt^T
+    for i in range(6):
+        for j in range(i, 6):
+            v = P[i, j] - (K[i, 0] * PHt[j, 0] + K[i, 1] * PHt[j, 1] + K[i, 2] * PHt[j, 2])
+            P[i, j] = v
+            P[j, i] = v
     qexp(dx[0], dx[1], dx[2], dq)
     qmul(q, dq, tmp4)
     for i in range(4):
@@ -200,9 +222,8 @@ def _mekf_kernel(
     wsum = 0.0
     prevf = np.zeros(3)
     qg = q0.copy()
-    bg = np.zeros(3)
-    Pg = np.zeros((6, 6))
     Cg = np.empty((3, 3))
+    work = np.empty((4, 6, 3))
     h = np.empty((3, 3))
     nu = np.empty(3)
     v = np.empty(3)
@@ -216,10 +237,11 @@ def _mekf_kernel(
     for k in range(n):
         if k > 0:
             dt = t[k] - t[k - 1]
-            for i in range(3):
-                bg[i] = b[i]
-            _predict(qg, bg, Pg, gyro[k - 1], gyro[k], dt, 0.0, 0.0, Phi, tmp4, dq, A66)
             _predict(q, b, P, gyro[k - 1], gyro[k], dt, sv2, su2, Phi, tmp4, dq, A66)
+            qmul(qg, dq, tmp4)  # the gyro-only track takes the same increment
+            for i in range(4):
+                qg[i] = tmp4[i]
+            qnormalize(qg)
             if store:
                 for i in range(6):
                     for j in range(6):
@@ -242,7 +264,7 @@ def _mekf_kernel(
                     v[i] = -C[2, i] * g
                     nu[i] = y_i - v[i]
                 _cross_matrix(v, h, 1.0)
-                nis = _update(q, b, P, nu, h, r_acc / wsum + r_model, gate, tmp4, dq)
+                nis = _update(q, b, P, nu, h, r_acc / wsum + r_model, gate, tmp4, dq, work)
                 if nis >= 0.0:
                     n_upd += 1
                     run_rej = 0
@@ -272,7 +294,7 @@ def _mekf_kernel(
                 v[i] = C[0, i] * mag_ref[0] + C[1, i] * mag_ref[1] + C[2, i] * mag_ref[2]
                 nu[i] = mag[k, i] - v[i]
             _cross_matrix(v, h, 1.0)
-            nis = _update(q, b, P, nu, h, r_mag, gate, tmp4, dq)
+            nis = _update(q, b, P, nu, h, r_mag, gate, tmp4, dq, work)
             if nis >= 0.0:
                 n_upd += 1
                 run_rej = 0
@@ -676,11 +698,12 @@ class MEKF:
         wk = np.asarray(gyro, dtype=float).reshape(3)
         tmp4, dq = np.empty(4), np.empty(4)
         if self._last_gyro is not None:
-            scratch = np.empty((6, 6))
-            _predict(self._qg, self._b.copy(), np.zeros((6, 6)), self._last_gyro, wk, float(dt),
-                     0.0, 0.0, scratch, tmp4, dq, np.empty((6, 6)))
             _predict(self._q, self._b, self._P, self._last_gyro, wk, float(dt), self._sv2,
-                     self._su2, scratch, tmp4, dq, np.empty((6, 6)))
+                     self._su2, np.empty((6, 6)), tmp4, dq, np.empty((6, 6)))
+            qg = np.empty(4)
+            qmul(self._qg, dq, qg)
+            qnormalize(qg)
+            self._qg = qg
         self._last_gyro = wk
         C, Cg = np.empty((3, 3)), np.empty((3, 3))
         dcm_from_q(self._q, C)
@@ -708,7 +731,8 @@ class MEKF:
 
     def _apply(self, nu, h, rvar, tmp4, dq):
         nis = _update(self._q, self._b, self._P, np.ascontiguousarray(nu),
-                      np.ascontiguousarray(h), float(rvar), _GATE, tmp4, dq)
+                      np.ascontiguousarray(h), float(rvar), _GATE, tmp4, dq,
+                      np.empty((4, 6, 3)))
         if nis >= 0:
             self.n_updates += 1
         else:

@@ -88,8 +88,8 @@ def window_weights(t: np.ndarray, edges: np.ndarray):
     # left end of segment j -> window idx[j]; goes to w_new[j] if a window opened at j
     left = np.where(split, 0.5 * sA * (2.0 - s), 0.5 * h) * valid[:-1]
     own_new = close[:-1]
-    np.add.at(w_new, j[own_new], left[own_new])
-    np.add.at(w_old, j[~own_new], left[~own_new])
+    w_new[j[own_new]] += left[own_new]  # each j once: plain fancy indexing is exact
+    w_old[j[~own_new]] += left[~own_new]
     # right end of segment j, same window idx[j]: before any close at j+1 -> w_old[j+1]
     right_old = np.where(split, 0.5 * sA * s, 0.5 * h) * valid[:-1]
     w_old[1:] += right_old
