@@ -2,6 +2,27 @@
 
 Klein & Morelli, *Aircraft System Identification* (AIAA 2006), chapters 5-7, applied as in
 Grauer & Hubbard (2013). Public names are imported lazily.
+
+- :func:`lesq` — least squares with white and coloured-residual standard errors;
+  :func:`format_table`, :func:`fit_statistics`, :func:`residual_diagnostics`.
+- :func:`stepwise`, :func:`orthogonal_functions` — model structure by partial F and PSE;
+  :func:`polynomial_candidates`, :func:`harmonic_candidates`.
+- :func:`output_error` — maximum likelihood with Cramér–Rao bounds for any model with a
+  ``simulate(theta, manoeuvre, x0)`` method (:class:`LinearStateSpaceModel`,
+  :class:`NonlinearStateSpaceModel`), on one or several :class:`Manoeuvre` records.
+- :mod:`ornithopter.sysid.frequency` — equation error and output error on Fourier
+  transforms at chosen frequencies.
+
+Examples
+--------
+>>> import numpy as np
+>>> from ornithopter.sysid import lesq
+>>> rng = np.random.default_rng(0)
+>>> alpha = rng.uniform(-0.2, 0.2, 500)
+>>> X = np.column_stack([np.ones(500), alpha])
+>>> fit = lesq(X, 0.3 + 5.0 * alpha + 0.01 * rng.standard_normal(500), names=["CL0", "CLa"])
+>>> bool(abs(fit.theta[1] - 5.0) < 4 * fit.std_err_corrected[1])
+True
 """
 
 from __future__ import annotations
