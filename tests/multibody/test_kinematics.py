@@ -234,3 +234,10 @@ def test_inputs_are_not_mutated(default_sys):
     default_sys.prescribed_dynamics(p, v, np.ones(default_sys.n_j))
     np.testing.assert_array_equal(p, p0)
     np.testing.assert_array_equal(v, v0)
+
+
+def test_system_is_immutable(default_sys):
+    with pytest.raises(AttributeError):
+        default_sys.n_j = 3
+    with pytest.raises(AttributeError):
+        default_sys._tree = None

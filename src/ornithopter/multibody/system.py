@@ -245,6 +245,20 @@ class MultibodySystem:
         self._zero_j = np.zeros(self._nj)
         self._zero_v = np.zeros(self._nv)
         self._entry: dict[object, object] = {}  # kernel -> compiled entry point (a cache)
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError("MultibodySystem is immutable")
+        object.__setattr__(self, name, value)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_entry"] = {}  # compiled entry points are process-local
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
 
     # ---------------------------------------------------------------- sizes and data
     @property
