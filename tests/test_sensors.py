@@ -148,3 +148,15 @@ def test_non_uniform_grid_is_rejected():
     t = np.array([0.0, 0.001, 0.003, 0.004])
     with pytest.raises(ModelError):
         apply_channel(t, np.zeros(4), IDEAL, rng=np.random.default_rng(0))
+
+
+def test_bias_random_walk_variance_grows_linearly():
+    # Var[b(T) - b(0)] = q^2 T for a random walk of intensity q (closed form), 400 runs
+    t = np.arange(2001) / 1000.0
+    spec = ChannelSpec(rate=1000.0, range=100.0, bits=0, bias_walk=0.3)
+    rng = np.random.default_rng(8)
+    ends = []
+    for _ in range(400):
+        _, y = apply_channel(t, np.zeros(t.size), spec, rng=rng)
+        ends.append(y[-1, 0] - y[0, 0])
+    assert np.var(ends) == pytest.approx(0.3**2 * 2.0, rel=0.15)

@@ -7,9 +7,11 @@ book's custom avionics package (Grauer & Hubbard 2013, ch. 3; Grauer et al., AIA
 grid, through the same error chain (Titterton & Weston, "Strapdown Inertial Navigation
 Technology", 2nd ed., sec. 4.2 and 8.2 for the IMU error model)::
 
-    y = diag(1 + s) C_mis x + b            scale-factor error s, misalignment C_mis
+    y = diag(1 + s) C_mis x + b(t)         scale-factor error s, misalignment C_mis
                                            (small rotation exp([m x])), bias b (fixed +
-                                           seeded turn-on part)
+                                           seeded turn-on part + in-run random walk,
+                                           Var[b(t) - b(0)] = bias_walk^2 t; IEEE Std
+                                           952-1997 "rate random walk")
     y <- anti-alias low-pass               Butterworth of the given order and cutoff,
                                            discretised at the input rate (bilinear),
                                            started in steady state at the first value
@@ -146,6 +148,8 @@ class ChannelSpec:
         Scale-factor errors [-].
     misalignment : (3,)
         Mounting misalignment rotation vector [rad] (3-axis sensors).
+    bias_walk : float
+        In-run bias random walk [unit / sqrt(s)].
     cutoff : float
         Anti-alias cutoff [Hz]; 0 disables the filter.
     order : int
@@ -162,6 +166,7 @@ class ChannelSpec:
     bias_std: float = 0.0
     scale_factor: np.ndarray | float = 0.0
     misalignment: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    bias_walk: float = 0.0
     cutoff: float = 0.0
     order: int = 2
     delay: float = 0.0
@@ -273,6 +278,9 @@ def apply_channel(t: np.ndarray, x: np.ndarray, spec: ChannelSpec, *,
     bias = np.broadcast_to(np.asarray(spec.bias, float), (k,))
     turn_on = spec.bias_std * rng.standard_normal(k) if spec.bias_std > 0 else np.zeros(k)
     y = y * (1.0 + sf) + bias + turn_on
+    if spec.bias_walk > 0:
+        steps = spec.bias_walk * np.sqrt(dt) * rng.standard_normal((n - 1, k))
+        y = y + np.concatenate([np.zeros((1, k)), np.cumsum(steps, axis=0)])
     fs = 1.0 / dt
     if spec.cutoff > 0:
         if spec.cutoff >= 0.5 * fs:
@@ -388,6 +396,7 @@ def _channel(rd: ParamReader, prefix: str, *, rate: float, delay: float, cutoff:
         rate=rate, range=rg, bits=rd.int(f"{p}bits", 16, lo=0),
         noise=rd.float(f"{p}noise", 0.0, lo=0.0), bias=bias,
         bias_std=rd.float(f"{p}bias_std", 0.0, lo=0.0), scale_factor=sf,
+        bias_walk=rd.float(f"{p}bias_walk", 0.0, lo=0.0),
         misalignment=misalignment, cutoff=cutoff, order=2, delay=delay)
 
 
@@ -397,7 +406,8 @@ def validate_sensors(vehicle: Vehicle) -> tuple[SensorSpec, ...]:
     Kinds and parameters (units in brackets; see the default vehicle file):
     ``imu``: ``location`` (3,) [m], ``misalignment`` (3,) [rad], ``rate`` [Hz], ``delay``
     [s], ``cutoff`` [Hz], ``gyro_range`` [rad/s], ``gyro_bits``, ``gyro_noise``,
-    ``gyro_bias`` (3,), ``gyro_bias_std``, ``gyro_scale_factor`` (3,), and the same
+    ``gyro_bias`` (3,), ``gyro_bias_std``, ``gyro_bias_walk`` [rad/s/sqrt(s)],
+    ``gyro_scale_factor`` (3,), and the same
     ``accel_*`` [m/s^2]. ``magnetometer``: ``field_ned`` (3,) [T], ``misalignment``,
     ``rate``, ``delay``, ``cutoff``, ``range``, ``bits``, ``noise``, ``bias`` (3,),
     ``bias_std``, ``scale_factor`` (3,). ``wing_angle``: ``measure`` ("mean", "right",
