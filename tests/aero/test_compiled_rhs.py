@@ -6,7 +6,6 @@ it is checked against the independent Python kinematics of ``kin.py``.
 
 import numpy as np
 import pytest
-from kin import body_velocities, jacobians, poses, rot
 from numba import njit
 
 import ornithopter as orn
@@ -18,6 +17,8 @@ from ornithopter.aero import (
     wind_at_k,
     wind_in_bodies_k,
 )
+
+from .kin import body_velocities, jacobians, poses, rot
 
 kernels = pytest.importorskip("ornithopter.multibody.kernels")
 body_poses_k = kernels.body_poses_k

@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from kin import body_velocities, jacobians, poses, to_fuselage
 
 import ornithopter as orn
 from ornithopter.aero.model import build_aero, validate_surfaces, wind_in_bodies_k
@@ -12,6 +11,8 @@ from ornithopter.aero.regression import REGRESSORS
 from ornithopter.aero.sections import helmbold_slope, section_coefficients
 from ornithopter.errors import VehicleError
 from ornithopter.vehicle.model import Body, Stroke, Surface, Vehicle
+
+from .kin import body_velocities, jacobians, poses, to_fuselage
 
 RHO = 1.225
 
@@ -309,7 +310,7 @@ def test_galilean_invariance_of_wind(veh):
     v6 = np.array([4.0, 0.3, 0.5, 0.0, 0.0, 0.0])
     moving = m.wrenches(body_velocities(veh, th, thd, v6), rho=RHO, phase=0.2)
     R, _ = poses(veh, th)
-    from kin import rot
+    from .kin import rot
     c_nb = rot([0.2, 1.0, -0.3], 0.7)  # any attitude: the wind is given in NED
     wind_b = wind_in_bodies_k(R, c_nb, -c_nb @ v6[:3])
     held = m.wrenches(body_velocities(veh, th, thd, np.zeros(6)), rho=RHO, phase=0.2,
