@@ -241,3 +241,55 @@ def test_system_is_immutable(default_sys):
         default_sys.n_j = 3
     with pytest.raises(AttributeError):
         default_sys._tree = None
+
+
+@pytest.mark.parametrize("sys", SYSTEMS, ids=IDS)
+def test_velocity_maps_are_inverse_and_match_finite_differences(sys):
+    from conftest import advance
+
+    rng = np.random.default_rng(20)
+    p, v = random_state(sys, rng)
+    Phi = sys.velocity_basis(p)
+    Psi = sys.quasi_velocity_map(p)
+    np.testing.assert_allclose(Psi @ Phi, np.eye(sys.n_v), atol=1e-14)
+    np.testing.assert_allclose(Phi @ v, sys.kinematics(p, v), atol=1e-14)
+    h = 1e-6
+    pdot_fd = (advance(p, v, h, sys.n_j) - advance(p, v, -h, sys.n_j)) / (2 * h)
+    np.testing.assert_allclose(sys.kinematics(p, v), pdot_fd, atol=1e-8)
+
+
+def test_kernels_are_callable_from_compiled_code(default_sys):
+    """The kernel contract: other njit code calls them with sys.tree."""
+    from numba import njit
+
+    from ornithopter.multibody import kernels as k
+
+    @njit
+    def use(tree, p, v, tau, thdd, ext, w):
+        q, th = p[3:7], p[7:]
+        M = k.mass_matrix_k(tree, th)
+        b = k.bias_k(tree, q, th, v)
+        vd = k.forward_dynamics_k(tree, q, th, v, tau, ext)
+        a, t = k.prescribed_dynamics_k(tree, q, th, v, thdd, ext)
+        V = k.body_velocities_k(tree, th, v)
+        R, o = k.body_poses_k(tree, th)
+        Q = k.generalized_force_k(tree, th, w)
+        return M, b, vd, a, t, V, R, o, Q
+
+    s = default_sys
+    rng = np.random.default_rng(21)
+    p, v = random_state(s, rng)
+    tau, thdd = rng.normal(size=s.n_j), rng.normal(size=s.n_j)
+    ext, w = rng.normal(size=s.n_v), rng.normal(size=(s.n_b, 6))
+    M, b, vd, a, t, V, R, o, Q = use(s.tree, p, v, tau, thdd, ext, w)
+    np.testing.assert_allclose(M, s.mass_matrix(p), atol=1e-15)
+    np.testing.assert_allclose(b, s.coriolis(p, v) + s.gravity(p), atol=1e-13)
+    np.testing.assert_allclose(vd, s.forward_dynamics(p, v, tau, external=ext), atol=1e-12)
+    pr = s.prescribed_dynamics(p, v, thdd, external=ext)
+    np.testing.assert_allclose(a, pr.vdot_fuselage, atol=1e-12)
+    np.testing.assert_allclose(t, pr.joint_torques, atol=1e-12)
+    np.testing.assert_allclose(V, s.body_velocities(p, v), atol=1e-15)
+    poses = s.body_poses(p)
+    np.testing.assert_allclose(R, poses.rotation, atol=1e-15)
+    np.testing.assert_allclose(o, poses.origin, atol=1e-15)
+    np.testing.assert_allclose(Q, s.generalized_force(p, w), atol=1e-14)

@@ -602,6 +602,7 @@ class MultibodySystem:
         -------
         ndarray (n_v,)
             ``[u_dot, v_dot, w_dot [m/s^2], p_dot, q_dot, r_dot, theta_ddot [rad/s^2]]``.
+            Joint limits of the vehicle file are not enforced here.
 
         Raises
         ------
@@ -686,6 +687,22 @@ class MultibodySystem:
                                         [-q2, q1, q0]])
         Phi[7:, 6:] = np.eye(self._nj)
         return Phi
+
+    def quasi_velocity_map(self, p: np.ndarray) -> np.ndarray:
+        """Psi(p) (n_v, n_p): ``v = Psi(p) p_dot``, the left inverse of ``velocity_basis``.
+
+        ``nu = C_nb^T r_dot``, ``w = 2 Q(q)^T q_dot`` with ``Q(q) w = q (x) (0, w)``
+        (``Q^T Q = I`` for unit q), ``theta_dot = theta_dot``; evaluated at ``q / |q|``
+        (Grauer & Hubbard 2013, ch. 3).
+        """
+        p = np.array(self._p(p))
+        p[3:7] /= np.linalg.norm(p[3:7])
+        Phi = self._phi(p)
+        Psi = np.zeros((self._nv, self._np))
+        Psi[0:3, 0:3] = Phi[0:3, 0:3].T
+        Psi[3:6, 3:7] = 4.0 * Phi[3:7, 3:6].T
+        Psi[6:, 7:] = np.eye(self._nj)
+        return Psi
 
     def hamel_coefficients(self, p: np.ndarray) -> np.ndarray:
         """Hamel coefficients Gamma (n_v, n_v, n_v) of the quasi-velocities at p.
