@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from ornithopter.estimation.complementary import ComplementaryFilter, complementary_filter
 from ornithopter.estimation.davenport import davenport
+from ornithopter.estimation.logs import estimate_attitude
 from ornithopter.estimation.mekf import MEKF, mekf
 from ornithopter.estimation.quest import quest
 from ornithopter.estimation.references import GRAVITY, ReferenceWindows, reference_windows
@@ -34,6 +35,7 @@ __all__ = [
     "ReferenceWindows",
     "complementary_filter",
     "davenport",
+    "estimate_attitude",
     "mekf",
     "quest",
     "reference_windows",
