@@ -15,9 +15,11 @@ from conftest import (
     systems,
     world_poses,
 )
+from numba import njit
 
 import ornithopter as orn
 from ornithopter.errors import ModelError
+from ornithopter.multibody import kernels as mbk
 
 SYSTEMS = systems()
 IDS = ["default", "chain", "single"]
@@ -258,30 +260,27 @@ def test_velocity_maps_are_inverse_and_match_finite_differences(sys):
     np.testing.assert_allclose(sys.kinematics(p, v), pdot_fd, atol=1e-8)
 
 
+@njit(cache=True)
+def _use_kernels(tree, p, v, tau, thdd, ext, w):
+    q, th = p[3:7], p[7:]
+    M = mbk.mass_matrix_k(tree, th)
+    b = mbk.bias_k(tree, q, th, v)
+    vd = mbk.forward_dynamics_k(tree, q, th, v, tau, ext)
+    a, t = mbk.prescribed_dynamics_k(tree, q, th, v, thdd, ext)
+    V = mbk.body_velocities_k(tree, th, v)
+    R, o = mbk.body_poses_k(tree, th)
+    Q = mbk.generalized_force_k(tree, th, w)
+    return M, b, vd, a, t, V, R, o, Q
+
+
 def test_kernels_are_callable_from_compiled_code(default_sys):
     """The kernel contract: other njit code calls them with sys.tree."""
-    from numba import njit
-
-    from ornithopter.multibody import kernels as k
-
-    @njit
-    def use(tree, p, v, tau, thdd, ext, w):
-        q, th = p[3:7], p[7:]
-        M = k.mass_matrix_k(tree, th)
-        b = k.bias_k(tree, q, th, v)
-        vd = k.forward_dynamics_k(tree, q, th, v, tau, ext)
-        a, t = k.prescribed_dynamics_k(tree, q, th, v, thdd, ext)
-        V = k.body_velocities_k(tree, th, v)
-        R, o = k.body_poses_k(tree, th)
-        Q = k.generalized_force_k(tree, th, w)
-        return M, b, vd, a, t, V, R, o, Q
-
     s = default_sys
     rng = np.random.default_rng(21)
     p, v = random_state(s, rng)
     tau, thdd = rng.normal(size=s.n_j), rng.normal(size=s.n_j)
     ext, w = rng.normal(size=s.n_v), rng.normal(size=(s.n_b, 6))
-    M, b, vd, a, t, V, R, o, Q = use(s.tree, p, v, tau, thdd, ext, w)
+    M, b, vd, a, t, V, R, o, Q = _use_kernels(s.tree, p, v, tau, thdd, ext, w)
     np.testing.assert_allclose(M, s.mass_matrix(p), atol=1e-15)
     np.testing.assert_allclose(b, s.coriolis(p, v) + s.gravity(p), atol=1e-13)
     np.testing.assert_allclose(vd, s.forward_dynamics(p, v, tau, external=ext), atol=1e-12)
