@@ -46,10 +46,8 @@ __all__ = [
 
 def warm() -> None:
     """Compile every estimation kernel (``make warm``)."""
-    from ornithopter.estimation import complementary as _c
-    from ornithopter.estimation import mekf as _m
-    from ornithopter.estimation import quest as _q
-    from ornithopter.estimation import triad as _t
+    import importlib
 
-    for mod in (_t, _q, _m, _c):
-        mod.warm()
+    # import the modules by path: the package attributes of the same names are functions
+    for name in ("triad", "quest", "mekf", "complementary"):
+        importlib.import_module(f"ornithopter.estimation.{name}").warm()
