@@ -189,3 +189,24 @@ def test_streaming_complementary_matches_batch_raw():
     qs = np.array([f.update(fl.t[k] - fl.t[k - 1] if k else 0.005, fl.gyro[k], fl.acc[k],
                             fl.mag[k]) for k in range(fl.t.size)])
     np.testing.assert_allclose(qs, est.q, atol=1e-9)
+
+
+def test_flapping_frequency_found_in_the_gyro_when_not_given(flight):
+    fl = flight
+    est = mekf(fl.t, fl.gyro, fl.acc, fl.mag, mag_ref=MAG_NED, **_kw(fl))
+    assert est.reference == "cycle_mean"
+    assert _rms_deg(est.q, fl) <= 2.0
+
+
+def test_no_flapping_falls_back_to_raw_with_a_warning():
+    fl = flapping_flight(duration=10.0, seed=7, pitch_amp=0.0, heave_amp=0.0)
+    rng = np.random.default_rng(8)
+    # a vehicle at rest: constant attitude, only sensor noise
+    n = fl.t.size
+    gyro = fl.bias[0] + 0.004 * rng.standard_normal((n, 3))
+    acc = np.array([0.0, 0.0, -9.80665]) + 0.05 * rng.standard_normal((n, 3))
+    with pytest.warns(OrnithopterWarning, match="no flapping frequency"):
+        est = mekf(fl.t, gyro, acc)
+    assert est.reference == "raw"
+    tilt = np.rad2deg(2 * np.arccos(np.clip(est.q[-1, 0] ** 2 + est.q[-1, 3] ** 2, 0, 1) ** 0.5))
+    assert tilt < 1.0
