@@ -17,6 +17,7 @@ _WARMERS: tuple[str, ...] = (
     "ornithopter.actuators",
     "ornithopter.sysid.oem",
     "ornithopter.estimation",
+    "ornithopter.linear.trim",
 )
 
 
