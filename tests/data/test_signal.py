@@ -32,7 +32,7 @@ def test_zero_phase_filter_passes_low_sinusoid_without_phase_and_kills_high():
     # Gustafsson's initial states: forward-backward == backward-forward
     y_g = zero_phase_filter(low, FS, 5.0, edge="gust")
     y_g_rev = zero_phase_filter(low[::-1], FS, 5.0, edge="gust")[::-1]
-    assert np.max(np.abs(y_g - y_g_rev)) < 0.05
+    assert np.max(np.abs(y_g - y_g_rev)) < 1e-9  # (odd padding: ~1e-3)
 
 
 def test_zero_phase_filter_bandpass_and_channels():
