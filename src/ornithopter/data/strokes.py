@@ -125,9 +125,14 @@ def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     dt = np.diff(t)
     if np.all(np.isfinite(x)) and np.ptp(dt) <= 1e-6 * np.median(dt):
         return t, x, float(np.median(dt))
+    ok = np.nonzero(np.any(np.isfinite(x), axis=1))[0]
+    if ok.size < 2:
+        raise LogError("stroke detection: fewer than 2 finite samples")
+    span = t[ok[-1]] - t[ok[0]]
+    rate = (ok[-1] - ok[0]) / span if span > 0 else None  # the log's own rate
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LogWarning)
-        res = resample_uniform(t, x)
+        res = resample_uniform(t, x, rate=rate, t_start=t[ok[0]], t_end=t[ok[-1]])
     xx = res.x
     bad = ~np.isfinite(xx)
     if np.any(bad):
@@ -314,10 +319,12 @@ def strokes_from_wing_angle(
     if amp <= 0:
         raise LogError("wing angle has no oscillation (constant signal)")
     hi_level, lo_level = hysteresis * amp, -hysteresis * amp
-    # clipping: a run of samples at the extreme value
+    # clipping: runs of >= 3 consecutive samples at the extreme value, in several strokes
     top = wu.max()
     at_top = np.isclose(wu, top, rtol=0, atol=1e-9 * max(np.ptp(wu), 1e-300))
-    clipped = np.count_nonzero(at_top) > max(3, 0.01 * wu.size)
+    run3 = at_top[:-2] & at_top[1:-1] & at_top[2:]
+    starts = np.count_nonzero(run3[1:] & ~run3[:-1]) + int(run3[0]) if run3.size else 0
+    clipped = starts >= 2
     if clipped:
         warnings.warn(
             f"wing angle is clipped at {top:.4g} rad on {int(at_top.sum())} samples; the "
