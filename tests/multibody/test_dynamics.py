@@ -8,11 +8,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import chain_vehicle, random_state, single_body_vehicle, systems
 
 import ornithopter as orn
 from ornithopter.multibody import rollout
 from ornithopter.vehicle.model import Body, Joint, Stroke, Vehicle
+
+from .helpers import chain_vehicle, random_state, single_body_vehicle, systems
 
 SYSTEMS = systems()
 IDS = ["default", "chain", "single"]
@@ -135,7 +136,7 @@ def test_single_body_with_offset_com_accelerates_its_com_by_f_over_m():
 
 
 def _dcm(q):
-    from conftest import dcm
+    from .helpers import dcm
 
     return dcm(q)
 

@@ -6,7 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import (
+from numba import njit
+
+import ornithopter as orn
+from ornithopter.errors import ModelError
+from ornithopter.multibody import kernels as mbk
+
+from .helpers import (
     chain_vehicle,
     dcm,
     fd_velocities,
@@ -15,11 +21,6 @@ from conftest import (
     systems,
     world_poses,
 )
-from numba import njit
-
-import ornithopter as orn
-from ornithopter.errors import ModelError
-from ornithopter.multibody import kernels as mbk
 
 SYSTEMS = systems()
 IDS = ["default", "chain", "single"]
@@ -134,7 +135,7 @@ def test_momentum_matches_generalized_momentum(sys):
 @pytest.mark.parametrize("sys", SYSTEMS, ids=IDS)
 def test_gravity_is_gradient_of_potential(sys):
     """g_r = dV/dh along the curve with v = e_r (on the manifold), minus the springs."""
-    from conftest import advance
+    from .helpers import advance
 
     rng = np.random.default_rng(16)
     h = 1e-6
@@ -247,7 +248,7 @@ def test_system_is_immutable(default_sys):
 
 @pytest.mark.parametrize("sys", SYSTEMS, ids=IDS)
 def test_velocity_maps_are_inverse_and_match_finite_differences(sys):
-    from conftest import advance
+    from .helpers import advance
 
     rng = np.random.default_rng(20)
     p, v = random_state(sys, rng)
