@@ -210,3 +210,14 @@ def test_no_flapping_falls_back_to_raw_with_a_warning():
     assert est.reference == "raw"
     tilt = np.rad2deg(2 * np.arccos(np.clip(est.q[-1, 0] ** 2 + est.q[-1, 3] ** 2, 0, 1) ** 0.5))
     assert tilt < 1.0
+
+
+def test_invalid_windows_get_no_weight():
+    t = np.arange(0, 2.0, 0.01)
+    edges = np.arange(0, 2.01, 0.25)
+    valid = np.ones(8, bool)
+    valid[3] = False
+    _close, w_old, w_new, _w_prev = window_weights(t, edges, valid)
+    inside = (t > 0.76) & (t < 0.99)
+    assert np.all(w_old[inside] == 0) and np.all(w_new[inside] == 0)
+    assert np.all(w_old[(t > 0.26) & (t < 0.49)] > 0)

@@ -60,9 +60,10 @@ class ReferenceWindows:
     flap_frequency: float | None
 
 
-def window_weights(t: np.ndarray, edges: np.ndarray):
+def window_weights(t: np.ndarray, edges: np.ndarray, valid: np.ndarray | None = None):
     """Trapezoid weights that integrate a piecewise-linear signal over each window
     [edges[i], edges[i+1]], split exactly at the edges (assumes ≥ 2 samples per window).
+    Windows with ``valid[i]`` False get zero weight (they are skipped).
 
     Returns (window_end, w_old, w_new, w_prev), weights in units of the median sample
     interval (so a window of n samples has total weight ≈ n)."""
@@ -72,7 +73,11 @@ def window_weights(t: np.ndarray, edges: np.ndarray):
     dt_med = float(np.median(np.diff(t)))
     idx = np.searchsorted(e, t, side="right") - 1  # window of each sample
     k_w = e.size - 1
+    valid_w = np.ones(k_w, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if valid_w.shape != (k_w,):
+        raise EstimationError(f"valid must have one flag per window ({k_w})")
     valid = (idx >= 0) & (idx < k_w)
+    valid[valid] = valid_w[idx[valid]]
     h = np.diff(t)
     split = idx[1:] == idx[:-1] + 1  # segment j = [t_j, t_j+1] contains an edge
     close = np.zeros(n, dtype=bool)
@@ -123,7 +128,7 @@ def reference_windows(
     reference : {"cycle_mean", "lowpass", "raw"}
         Source (module docstring).
     strokes : StrokeTable, optional
-        Windows = strokes (its ``t_start`` edges).
+        Windows = strokes (its ``t_start`` edges; strokes flagged invalid are skipped).
     flap_frequency : float, optional
         Windows of one period / the low-pass cut-off reference [Hz].
 
@@ -140,8 +145,10 @@ def reference_windows(
         return ReferenceWindows(acc, np.ones(n, dtype=bool), ok, np.zeros(n), np.zeros(n),
                                 "raw", None)
     edges = None
+    valid = None
     if strokes is not None:
         edges = np.asarray(strokes.t_start, dtype=float)
+        valid = getattr(strokes, "valid", None)
         f_flap = 1.0 / float(np.median(np.diff(edges)))
     elif flap_frequency is not None:
         f_flap = float(flap_frequency)
@@ -177,7 +184,7 @@ def reference_windows(
         edges = t[0] + period * np.arange(int(np.floor((t[-1] - t[0]) / period)) + 1)
     if edges.size < 2:
         raise EstimationError("cycle_mean needs at least one complete stroke in the record")
-    close, w_old, w_new, w_prev = window_weights(t, edges)
+    close, w_old, w_new, w_prev = window_weights(t, edges, valid)
     bad = ~np.all(np.isfinite(acc), axis=1)
     if np.any(bad):
         w_old = np.where(bad, 0.0, w_old)
