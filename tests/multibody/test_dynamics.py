@@ -387,6 +387,11 @@ def test_rollout_and_tree_validation():
     leaf = dataclasses.replace(veh.bodies[4], mass=0.0, inertia=np.zeros((3, 3)))
     with pytest.raises(ModelError, match="massless"):
         orn.MultibodySystem(dataclasses.replace(veh, bodies=(*veh.bodies[:4], leaf)))
+    skewed = dataclasses.replace(veh.bodies[3], joint=dataclasses.replace(
+        veh.bodies[3].joint, rotation=np.diag([1.0, 1.0, -1.0])))
+    with pytest.raises(ModelError, match="rotation"):
+        orn.MultibodySystem(dataclasses.replace(veh, bodies=(*veh.bodies[:3], skewed,
+                                                                *veh.bodies[4:])))
     no_joint = dataclasses.replace(veh.bodies[3], joint=None)
     with pytest.raises(ModelError, match="joint"):
         orn.MultibodySystem(dataclasses.replace(veh, bodies=(*veh.bodies[:3], no_joint,

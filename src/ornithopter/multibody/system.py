@@ -184,6 +184,8 @@ def pack_tree(veh: Vehicle, *, gravity: float = GRAVITY) -> _k.Tree:
             raise ModelError(f"body {b.name!r}: zero joint axis")
         ax = ax / nrm
         rot = np.asarray(b.joint.rotation, dtype=float)
+        if not (np.abs(rot.T @ rot - np.eye(3)).max() < 1e-9 and np.linalg.det(rot) > 0):
+            raise ModelError(f"body {b.name!r}: joint rotation is not a proper rotation matrix")
         A = _skew(ax)
         a[i] = ax
         s[i] = rot.T @ ax
