@@ -76,17 +76,18 @@ def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
     for i in range(4):
         q[i] = tmp4[i]
     qnormalize(q)
-    # Phi = [[A, -dt I], [0, I]] with A = dR^T
+    # Phi = [[A, -dt I], [0, I]] with A = dR^T (written only if Phi is 6x6: the smoother)
     C = A66  # scratch: C in A66[:3, :3]
     dcm_from_q(dq, C)
-    for i in range(6):
-        for j in range(6):
-            Phi[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            Phi[i, j] = C[j, i]
-        Phi[i, 3 + i] = -dt
-        Phi[3 + i, 3 + i] = 1.0
+    if Phi.shape[0] == 6:
+        for i in range(6):
+            for j in range(6):
+                Phi[i, j] = 0.0
+        for i in range(3):
+            for j in range(3):
+                Phi[i, j] = C[j, i]
+            Phi[i, 3 + i] = -dt
+            Phi[3 + i, 3 + i] = 1.0
     # block form of Phi P Phi^T + Q:
     #   P11' = A P11 A^T - dt (A P12 + P21 A^T) + dt^2 P22,  P12' = A P12 - dt P22
     AP11 = A66[3:, :3]
@@ -96,8 +97,8 @@ def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
             s1 = 0.0
             s2 = 0.0
             for k in range(3):
-                s1 += Phi[i, k] * P[k, j]
-                s2 += Phi[i, k] * P[k, 3 + j]
+                s1 += C[k, i] * P[k, j]
+                s2 += C[k, i] * P[k, 3 + j]
             AP11[i, j] = s1
             AP12[i, j] = s2
     q11 = sv2 * dt + su2 * dt**3 / 3.0
@@ -107,7 +108,7 @@ def _predict(q, b, P, w0, w1, dt, sv2, su2, Phi, tmp4, dq, A66):
         for j in range(i, 3):
             s1 = 0.0
             for k in range(3):
-                s1 += AP11[i, k] * Phi[j, k]
+                s1 += AP11[i, k] * C[k, j]
             v = s1 - dt * (AP12[i, j] + AP12[j, i]) + dt * dt * P[3 + i, 3 + j]
             if i == j:
                 v += q11
@@ -213,7 +214,7 @@ def _mekf_kernel(
     q = q0.copy()
     b = b0.copy()
     P = P0.copy()
-    Phi = np.zeros((6, 6))
+    Phi = np.zeros((0, 0))
     A66 = np.zeros((6, 6))
     tmp4 = np.empty(4)
     dq = np.empty(4)
@@ -237,15 +238,12 @@ def _mekf_kernel(
     for k in range(n):
         if k > 0:
             dt = t[k] - t[k - 1]
-            _predict(q, b, P, gyro[k - 1], gyro[k], dt, sv2, su2, Phi, tmp4, dq, A66)
+            _predict(q, b, P, gyro[k - 1], gyro[k], dt, sv2, su2,
+                     Phi_all[k - 1] if store else Phi, tmp4, dq, A66)
             qmul(qg, dq, tmp4)  # the gyro-only track takes the same increment
             for i in range(4):
                 qg[i] = tmp4[i]
             qnormalize(qg)
-            if store:
-                for i in range(6):
-                    for j in range(6):
-                        Phi_all[k - 1, i, j] = Phi[i, j]
         if store:
             q_pred[k] = q
             b_pred[k] = b
