@@ -78,12 +78,9 @@ def test_rhs_equals_assembly_from_public_parts(model):
         np.testing.assert_allclose(xdot, expect, rtol=1e-10, atol=1e-10)
 
 
-@pytest.mark.parametrize("density", [0.0])
-def test_rk4_converges_at_fourth_order(model, density):
-    model = orn.FlightModel(density=density)
+def _rk4_errors(model, dts, *, T=0.25, dt_ref=6.25e-5):
     x0 = _x0(model)
     u = _u(model)
-    T = 0.25
 
     def final(dt):
         n = round(T / dt)
@@ -91,19 +88,31 @@ def test_rk4_converges_at_fourth_order(model, density):
         assert ok
         return X[-1]
 
-    ref = final(1.25e-4)
-    e1 = np.linalg.norm(final(2e-3) - ref)
-    e2 = np.linalg.norm(final(1e-3) - ref)
+    ref = final(dt_ref)
+    return [float(np.linalg.norm(final(dt) - ref)) for dt in dts]
+
+
+def test_rk4_converges_at_fourth_order_in_vacuum():
+    """Multibody + actuators alone: the asymptotic RK4 error ratio 16 per halving."""
+    e1, e2 = _rk4_errors(orn.FlightModel(density=0.0), (2e-3, 1e-3))
     assert 12.0 < e1 / e2 < 20.0, e1 / e2
+
+
+def test_rk4_keeps_its_order_with_aerodynamics(model):
+    """With the strip wings (stall crossed twice a stroke by every strip) the RHS is smooth
+    (C-infinity section blend), so RK4 converges at least at fourth order; at 1 ms the
+    state error over a quarter second is small."""
+    e1, e2 = _rk4_errors(model, (1e-3, 5e-4))
+    assert e1 / e2 > 12.0, e1 / e2
+    assert e1 < 1e-5
 
 
 def test_dop853_reference_agrees_with_rk4(model):
     x0 = _x0(model)
     a = orn.simulate(model, 0.2, controls=CRUISE, x0=x0, sensors=False)
     b = orn.simulate(model, 0.2, controls=CRUISE, x0=x0, sensors=False, method="dop853")
-    # RK4 at 1 ms is accurate to ~1e-5 here (the section curves are C1 at the stall blend)
     for ch in ("u", "w", "q", "theta", "z"):
-        np.testing.assert_allclose(a[ch], b[ch], atol=5e-5)
+        np.testing.assert_allclose(a[ch], b[ch], atol=1e-5)
 
 
 def test_mirror_symmetric_flight_stays_symmetric(model):

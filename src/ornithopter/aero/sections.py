@@ -15,11 +15,12 @@ Equations (alpha [rad] of the relative wind to the chord, positive nose-up)::
                1965, ch. 3; Dickinson, Lehmann & Sane, Science 284, 1999, fig. 3 fits of the
                same sin 2 alpha / sin**2 alpha shape; Wang, Birch & Dickinson, JEB 207, 2004)
     weight     sigma = S((|sin alpha| - sin(alpha_s - d)) / (sin(alpha_s + d) - sin(alpha_s - d)))
-               with the C1 smoothstep S(x) = 3x^2 - 2x^3 clipped to [0, 1]: exactly attached
+               with the C-infinity step S(x) = e^(-1/x) / (e^(-1/x) + e^(-1/(1-x))), 0 for x <= 0
+               and 1 for x >= 1: exactly attached
                for |alpha| < alpha_s - d (and within that of 180 deg), exactly flat plate
                between alpha_s + d and 180 deg - alpha_s - d (a blend in the manner of
                Beard & McLain, "Small Unmanned Aircraft", 2012, eq. 4.10, but written in
-               |sin alpha| so that it is pi-periodic and C1 everywhere)
+               |sin alpha| so that it is pi-periodic and smooth everywhere)
     C_L = (1 - sigma) C_L,a + sigma C_L,f,   C_D = (1 - sigma) C_D,a + sigma C_D,f
     C_m,c/4 = (1 - sigma) C_m0 - C_N (x_cp - 1/4),  C_N = C_L cos alpha + C_D sin alpha,
     x_cp / c = 1/2 - cos(alpha) / 4  (quarter chord in attached flow, mid-chord at 90 deg,
@@ -57,6 +58,19 @@ N_SECTION = 8
 
 
 @njit(cache=True, inline="always")
+def _smooth_step(x: float) -> float:
+    """C-infinity step on (0, 1): exp(-1/x) / (exp(-1/x) + exp(-1/(1-x))), S(1/2) = 1/2.
+
+    Every derivative vanishes at both ends, so the blended section curves are smooth and a
+    fixed-step integrator keeps its order through stall (the C1 smoothstep 3x^2 - 2x^3
+    halved RK4's convergence order on the flapping wing, which crosses stall twice a stroke).
+    """
+    a = math.exp(-1.0 / x)
+    b = math.exp(-1.0 / (1.0 - x))
+    return a / (a + b)
+
+
+@njit(cache=True, inline="always")
 def section_sincos_k(sa: float, ca: float, a: float, cos_a0: float, sin_a0: float,
                      cd0: float, cd90: float, s_lo: float, s_hi: float, cm0: float,
                      k: float) -> tuple[float, float, float]:
@@ -73,7 +87,7 @@ def section_sincos_k(sa: float, ca: float, a: float, cos_a0: float, sin_a0: floa
     elif x >= 1.0:
         sigma = 1.0
     else:
-        sigma = x * x * (3.0 - 2.0 * x)
+        sigma = _smooth_step(x)
     s1 = sa * cos_a0 - ca * sin_a0  # sin(alpha - alpha_0)
     c1 = ca * cos_a0 + sa * sin_a0
     cla = a * s1 * c1  # (a / 2) sin 2(alpha - alpha_0)
