@@ -774,13 +774,6 @@ def prescribed_dynamics_k(tree, q_nb, theta, v, theta_dd, external):
             t += M[6 + k, x] * a[x]
         tau[k] = t
     return a, tau
-    for k in range(nj):
-        t = b[6 + k] - external[6 + k] + tree.stiffness[k] * theta[k] \
-            + tree.damping[k] * v[6 + k]
-        for x in range(6):
-            t += M[6 + k, x] * a[x]
-        tau[k] = t
-    return a, tau
 
 
 # ----------------------------------------------------------------------------------------
