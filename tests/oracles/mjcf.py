@@ -148,7 +148,7 @@ def mjcf_from_vehicle(veh: Vehicle, *, timestep: float = 1e-3, integrator: str =
   <compiler angle="radian" autolimits="false"/>
   <option timestep="{timestep!r}" integrator="{integrator}" gravity="0 0 {gz!r}"
           density="0" viscosity="0">
-    <flag contact="disable" constraint="disable" energy="enable"/>
+    <flag contact="disable" constraint="disable"/>
   </option>
   <worldbody>
     <body name="{bodies[0].name}">
