@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench lint warm clean
+.PHONY: demo test bench lint warm clean browser
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -21,7 +21,14 @@ warm: $(STAMP)
 demo: warm
 	$(VENV)/bin/ornithopter demo --out results
 
-test: warm
+# Debian's chromium for the report's browser test (driven by Playwright through
+# /usr/bin/chromium; no browser download). The machines run as root.
+browser:
+	@command -v chromium >/dev/null 2>&1 || (command -v apt-get >/dev/null 2>&1 && \
+		apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium) || \
+		echo "warning: chromium could not be installed (no package manager?)"
+
+test: warm browser
 	$(PY) -m ruff check .
 	$(PY) -m pytest -n 2 --durations=15
 
