@@ -33,24 +33,31 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ornithopter.actuators import ActuatorModel, actuator_rhs_k, validate_actuators
+from ornithopter.actuators import (
+    ActuatorModel,
+    crank_wing_k,
+    drive_derivative_k,
+    servo_derivative_k,
+    validate_actuators,
+)
 from ornithopter.aero.atmosphere import isa_density_k
 from ornithopter.aero.model import (
     AeroModel,
     AeroTables,
     aero_wrenches_k,
     build_aero,
-    wind_in_bodies_k,
 )
 from ornithopter.aero.wind import WindField, wind_at_k
 from ornithopter.errors import ModelError
 from ornithopter.multibody import MultibodySystem
 from ornithopter.multibody.kernels import (
     Tree,
-    body_poses_k,
-    body_velocities_k,
-    generalized_force_k,
-    prescribed_dynamics_k,
+    _cholesky_solve_i,
+    _crba_i,
+    _fx_add_rows,
+    _joint_rotations_i,
+    _rnea_i,
+    _velocities,
 )
 from ornithopter.sensors import validate_sensors
 from ornithopter.vehicle import Vehicle, load_vehicle
@@ -134,52 +141,117 @@ def _dcm_nb(q0, q1, q2, q3):
     return C
 
 
-@njit(cache=True)
-def _evaluate(t, x, u, P, xdot, aux):
-    """Shared body of the RHS and the output function (fills xdot and aux)."""
-    nb = P.tree.mass.shape[0]
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
+
+@njit(**_OPTS)
+def _workspace(nb: int):
+    """Scratch arrays of one RHS evaluation (allocated once per integration, never shared)."""
+    nv = nb + 5
+    nj = nb - 1
+    return (np.empty((nb, 3, 3)), np.empty((nv, nv)), np.empty(nb), np.empty((nb, 3)),
+            np.empty((nb, 3, 3)), np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)),
+            np.empty(nv), np.empty(6), np.empty(nv), np.empty(nv), np.empty(nj),
+            np.empty(nj), np.empty(nv), np.empty((nb, 6)), np.zeros((nb, 3)),
+            np.empty((nb, 3, 3)), np.empty(nv))
+
+
+@njit(inline="always", **_OPTS)
+def _evaluate(t, x, u, P, W, xdot, aux):
+    """Shared body of the RHS and the output function (fills xdot and aux).
+
+    One pass: actuators -> prescribed joint motion -> joint rotations (once) -> body twists
+    -> aerodynamic wrenches -> their generalized force (force transforms tip to root) ->
+    composite-rigid-body M and recursive Newton-Euler bias -> fuselage rows solved by
+    Cholesky -> joint torques and kinematics. The multibody steps are the kernels of
+    :mod:`ornithopter.multibody.kernels` (Featherstone 2008, ch. 5-6, 9), called with the
+    workspace ``W`` so the evaluation allocates nothing but the aerodynamic wrench table.
+    """
+    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, _R, ext = W
+    tree = P.tree
+    nb = tree.mass.shape[0]
     nj = nb - 1
     ns = P.servo.shape[0]
     n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
     q0, q1, q2, q3 = x[3] / n, x[4] / n, x[5] / n, x[6] / n
-    qn = np.empty(4)
-    qn[0], qn[1], qn[2], qn[3] = q0, q1, q2, q3
-    act = x[N_BASE:]
-    servo_u = np.empty(ns)
-    for i in range(ns):
-        servo_u[i] = u[1 + i]
-    act_dot, wing, servo = actuator_rhs_k(P.drive, P.wave_mean, P.wave_a, P.wave_b, P.servo,
-                                          act, u[0], servo_u)
-    theta = np.zeros(nj)
-    thd = np.zeros(nj)
-    thdd = np.zeros(nj)
+    # actuators: flapping drive, crank waveform, servos (ornithopter.actuators)
+    f = x[N_BASE]
+    phi = x[N_BASE + 1]
+    fdot, phidot = drive_derivative_k(P.drive, f, u[0])
+    wa, wr_, wacc = crank_wing_k(phi, f, fdot, P.wave_mean, P.wave_a, P.wave_b)
+    xdot[N_BASE] = fdot
+    xdot[N_BASE + 1] = phidot
+    for k in range(nj):
+        theta[k] = 0.0
+        thd[k] = 0.0
+        vd[6 + k] = 0.0
     for k in range(P.wing_joints.shape[0]):
         j = P.wing_joints[k]
-        theta[j] = wing[0]
-        thd[j] = wing[1]
-        thdd[j] = wing[2]
+        theta[j] = wa
+        thd[j] = wr_
+        vd[6 + j] = wacc
     for i in range(ns):
         j = P.servo_joint[i]
-        theta[j] = servo[i, 0]
-        thd[j] = servo[i, 1]
-        thdd[j] = servo[i, 2]
-    v = np.empty(6 + nj)
+        xs = x[N_BASE + 2 + 2 * i]
+        vs = x[N_BASE + 3 + 2 * i]
+        rate, vsdot, acc = servo_derivative_k(P.servo[i], xs, vs, u[1 + i])
+        xdot[N_BASE + 2 + 2 * i] = rate
+        xdot[N_BASE + 3 + 2 * i] = vsdot
+        theta[j] = xs
+        thd[j] = rate
+        vd[6 + j] = acc
     for i in range(6):
         v[i] = x[7 + i]
+        vd[i] = 0.0
     for k in range(nj):
         v[6 + k] = thd[k]
-    C = _dcm_nb(q0, q1, q2, q3)
-    bv = body_velocities_k(P.tree, theta, v)
-    R, _o = body_poses_k(P.tree, theta)
+    # kinematics of the tree
+    _joint_rotations_i(tree, theta, 0, E)
+    _velocities(tree, E, v, V)
+    # wind in each body's axes (skipped in still air)
     wind = wind_at_k(P.wind_t0, P.wind_dt, P.wind, t)
-    wind_b = wind_in_bodies_k(R, C, wind)
+    still = wind[0] == 0.0 and wind[1] == 0.0 and wind[2] == 0.0
+    C = _dcm_nb(q0, q1, q2, q3)
+    if still:
+        for i in range(nb):
+            wind_b[i, 0] = 0.0
+            wind_b[i, 1] = 0.0
+            wind_b[i, 2] = 0.0
+    else:
+        wb0 = C[0, 0] * wind[0] + C[1, 0] * wind[1] + C[2, 0] * wind[2]
+        wb1 = C[0, 1] * wind[0] + C[1, 1] * wind[1] + C[2, 1] * wind[2]
+        wb2 = C[0, 2] * wind[0] + C[1, 2] * wind[1] + C[2, 2] * wind[2]
+        # the wind in body i's axes: E_i (E_p (... E_1 w_b)) down the tree
+        wind_b[0, 0] = wb0
+        wind_b[0, 1] = wb1
+        wind_b[0, 2] = wb2
+        for i in range(1, nb):
+            p = tree.parent[i]
+            for r_ in range(3):
+                wind_b[i, r_] = (E[i, r_, 0] * wind_b[p, 0] + E[i, r_, 1] * wind_b[p, 1]
+                                 + E[i, r_, 2] * wind_b[p, 2])
     rho = P.density if P.density >= 0.0 else isa_density_k(-x[2])
-    phase = act[1] - math.floor(act[1])
-    wr = aero_wrenches_k(P.aero, bv, wind_b, rho, phase, wing[0], wing[1])
-    ext = generalized_force_k(P.tree, theta, wr)
-    a6, tau = prescribed_dynamics_k(P.tree, qn, theta, v, thdd, ext)
-    # kinematics: r_dot = C_nb nu, q_dot = q (x) (0, w) / 2 (on the unnormalised q, with a
-    # restoring term that keeps |q| = 1 without changing the attitude)
+    phase = phi - math.floor(phi)
+    wrench = aero_wrenches_k(P.aero, V, wind_b, rho, phase, wa, wr_)
+    # generalized aerodynamic force sum_b J_b^T w_b (force transforms, tip to root)
+    for i in range(nb):
+        for c in range(6):
+            Fw[i, c] = wrench[i, c]
+    for i in range(nb - 1, 0, -1):
+        ext[5 + i] = tree.s[i, 0] * Fw[i, 3] + tree.s[i, 1] * Fw[i, 4] + tree.s[i, 2] * Fw[i, 5]
+        _fx_add_rows(E, tree.r, i, Fw, i, Fw, tree.parent[i])
+    for c in range(6):
+        ext[c] = Fw[0, c]
+    # prescribed dynamics: M_bb a = ext_b - (M [0; theta_dd] + C v + g)_b
+    _crba_i(tree, E, M, cm, ch, cI)
+    _rnea_i(tree, E, q0, q1, q2, q3, v, vd, 1.0, V, A, F, b)
+    for c in range(6):
+        rhs[c] = ext[c] - b[c]
+    ok = _cholesky_solve_i(M, rhs, 6, xdot[7:13], invd)
+    if not ok:
+        for c in range(6):
+            xdot[7 + c] = np.nan
+    # kinematics: r_dot = C_nb nu, q_dot = q (x) (0, w) / 2 scaled by |q| (keeps the norm)
     uu, vv, ww = x[7], x[8], x[9]
     for i in range(3):
         xdot[i] = C[i, 0] * uu + C[i, 1] * vv + C[i, 2] * ww
@@ -188,39 +260,42 @@ def _evaluate(t, x, u, P, xdot, aux):
     xdot[4] = 0.5 * (q0 * wx + q2 * wz - q3 * wy) * n
     xdot[5] = 0.5 * (q0 * wy + q3 * wx - q1 * wz) * n
     xdot[6] = 0.5 * (q0 * wz + q1 * wy - q2 * wx) * n
-    for i in range(6):
-        xdot[7 + i] = a6[i]
-    for i in range(act_dot.shape[0]):
-        xdot[N_BASE + i] = act_dot[i]
-    for i in range(6):
-        aux[i] = a6[i]
-        aux[6 + i] = ext[i]
-    aux[12] = wing[0]
-    aux[13] = wing[1]
-    aux[14] = rho
-    for k in range(nj):
-        aux[15 + k] = tau[k]
+    if aux.shape[0] > 0:
+        for c in range(6):
+            aux[c] = xdot[7 + c]
+            aux[6 + c] = ext[c]
+        aux[12] = wa
+        aux[13] = wr_
+        aux[14] = rho
+        # joint torques the actuators supply (springs and dampers included)
+        for k in range(nj):
+            tq = b[6 + k] - ext[6 + k] + tree.stiffness[k] * theta[k] \
+                + tree.damping[k] * v[6 + k]
+            for c in range(6):
+                tq += M[6 + k, c] * xdot[7 + c]
+            aux[15 + k] = tq
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def flight_rhs_k(t, x, u, P):
     """State derivative x_dot (n_x,) of the flight model; arguments ``(t, x, u, params)``."""
     xdot = np.empty(x.shape[0])
-    aux = np.empty(15 + P.tree.mass.shape[0] - 1)
-    _evaluate(t, x, u, P, xdot, aux)
+    W = _workspace(P.tree.mass.shape[0])
+    _evaluate(t, x, u, P, W, xdot, np.empty(0))
     return xdot
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def flight_outputs_k(t, x, u, P):
     """Auxiliary outputs (``AUX_NAMES`` then the joint torques [N m]) at one instant."""
     xdot = np.empty(x.shape[0])
     aux = np.empty(15 + P.tree.mass.shape[0] - 1)
-    _evaluate(t, x, u, P, xdot, aux)
+    W = _workspace(P.tree.mass.shape[0])
+    _evaluate(t, x, u, P, W, xdot, aux)
     return aux
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def rk4_k(x0, t0, dt, n_steps, U, P):
     """Classical fixed-step RK4 of :func:`flight_rhs_k` (compiled loop).
 
@@ -234,28 +309,35 @@ def rk4_k(x0, t0, dt, n_steps, U, P):
     X[0] = x0
     x = x0.copy()
     xt = np.empty(nx)
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    k4 = np.empty(nx)
+    W = _workspace(P.tree.mass.shape[0])
+    noaux = np.empty(0)
     ok = True
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
     for k in range(n_steps):
         t = t0 + k * dt
-        k1 = flight_rhs_k(t, x, U[2 * k], P)
+        _evaluate(t, x, U[2 * k], P, W, k1, noaux)
         for i in range(nx):
-            xt[i] = x[i] + 0.5 * dt * k1[i]
-        k2 = flight_rhs_k(t + 0.5 * dt, xt, U[2 * k + 1], P)
+            xt[i] = x[i] + h2 * k1[i]
+        _evaluate(t + h2, xt, U[2 * k + 1], P, W, k2, noaux)
         for i in range(nx):
-            xt[i] = x[i] + 0.5 * dt * k2[i]
-        k3 = flight_rhs_k(t + 0.5 * dt, xt, U[2 * k + 1], P)
+            xt[i] = x[i] + h2 * k2[i]
+        _evaluate(t + h2, xt, U[2 * k + 1], P, W, k3, noaux)
         for i in range(nx):
             xt[i] = x[i] + dt * k3[i]
-        k4 = flight_rhs_k(t + dt, xt, U[2 * k + 2], P)
+        _evaluate(t + dt, xt, U[2 * k + 2], P, W, k4, noaux)
+        finite = True
         for i in range(nx):
-            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not math.isfinite(x[i]):
+                finite = False
         n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
         for i in range(3, 7):
             x[i] /= n
-        finite = True
-        for i in range(nx):
-            if not math.isfinite(x[i]):
-                finite = False
         if not finite:
             X[k + 1:] = np.nan
             ok = False
@@ -264,14 +346,16 @@ def rk4_k(x0, t0, dt, n_steps, U, P):
     return X, ok
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def outputs_k(T, X, U, P):
     """:func:`flight_outputs_k` at every row of ``X`` (inputs ``U`` on the same rows)."""
     n = X.shape[0]
     m = 15 + P.tree.mass.shape[0] - 1
     out = np.empty((n, m))
+    W = _workspace(P.tree.mass.shape[0])
+    xdot = np.empty(X.shape[1])
     for k in range(n):
-        out[k] = flight_outputs_k(T[k], X[k], U[k], P)
+        _evaluate(T[k], X[k], U[k], P, W, xdot, out[k])
     return out
 
 
