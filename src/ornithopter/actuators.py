@@ -255,7 +255,10 @@ class ActuatorModel:
     ----------
     drive : FlappingDrive
     servos : tuple of Servo
-    drive_params : (5,) ; servo_params : (n_s, 5)
+    drive_params : (5,)
+        Packed drive parameters for the kernels.
+    servo_params : (n_s, 5)
+        Packed servo parameters for the kernels.
     mean : float
         Mean dihedral of the wing waveform [rad].
     wave_a, wave_b : (K + 1,)
@@ -333,6 +336,11 @@ def validate_actuators(vehicle: Vehicle) -> ActuatorModel:
     ------
     VehicleError
         Naming the file and field, e.g. ``actuators[1].damping_ratio``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle whose ``actuators`` are checked.
     """
     src = vehicle.source or None
     drive = None

@@ -272,6 +272,19 @@ class ChannelInfo:
     passed as radians (|value| > 2 pi), "rate" channels for rates far beyond physical,
     "wrapped" angles (period 2 pi) and the "phase" (period 1) are unwrapped before
     interpolation.
+
+    Attributes
+    ----------
+    name : str
+        Channel name.
+    unit : str
+        SI unit.
+    frame : str
+        Frame of the channel (e.g. "NED", "body").
+    description : str
+        What the channel is.
+    kind : str
+        Validation kind (above).
     """
 
     name: str

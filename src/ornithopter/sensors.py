@@ -174,7 +174,17 @@ class ChannelSpec:
 
 @dataclass(frozen=True)
 class ImuSpec:
-    """Gyro + accelerometer at ``location`` [m] (fuselage axes)."""
+    """Gyro + accelerometer at ``location`` [m] (fuselage axes).
+
+    Attributes
+    ----------
+    name : str
+        Sensor name.
+    location : numpy.ndarray, shape (3,)
+        IMU location in fuselage axes [m].
+    gyro, accel : ChannelSpec
+        Gyro [rad/s] and accelerometer [m/s^2] error models.
+    """
 
     name: str
     location: np.ndarray
@@ -184,7 +194,17 @@ class ImuSpec:
 
 @dataclass(frozen=True)
 class MagnetometerSpec:
-    """Magnetometer: earth field ``field_ned`` [T] and its error model."""
+    """Magnetometer: earth field ``field_ned`` [T] and its error model.
+
+    Attributes
+    ----------
+    name : str
+        Sensor name.
+    field_ned : numpy.ndarray, shape (3,)
+        Earth field, NED [T].
+    channel : ChannelSpec
+        Error model.
+    """
 
     name: str
     field_ned: np.ndarray
@@ -193,7 +213,19 @@ class MagnetometerSpec:
 
 @dataclass(frozen=True)
 class WingAngleSpec:
-    """Wing-angle sensor: ``measure`` is "mean", "right" or "left"; range (lo, hi) [rad]."""
+    """Wing-angle sensor: ``measure`` is "mean", "right" or "left"; range (lo, hi) [rad].
+
+    Attributes
+    ----------
+    name : str
+        Sensor name.
+    measure : {"mean", "right", "left"}
+        Which wing angle is measured.
+    channel : ChannelSpec
+        Error model.
+    lower, upper : float
+        Measurement range [rad].
+    """
 
     name: str
     measure: str
@@ -204,7 +236,19 @@ class WingAngleSpec:
 
 @dataclass(frozen=True)
 class SensorChannel:
-    """One sampled sensor output: times ``t`` (M,) [s] and ``values`` (M, k)."""
+    """One sampled sensor output: times ``t`` (M,) [s] and ``values`` (M, k).
+
+    Attributes
+    ----------
+    t : numpy.ndarray, shape (M,)
+        Sample times [s].
+    values : numpy.ndarray, shape (M, k)
+        Sampled values [unit].
+    names : tuple of str
+        Channel names of the columns.
+    unit : str
+        Unit of the values.
+    """
 
     t: np.ndarray
     values: np.ndarray
@@ -214,7 +258,13 @@ class SensorChannel:
 
 @dataclass(frozen=True)
 class SensorReadings:
-    """All sensor outputs of a trajectory, by sensor name (read-only mapping)."""
+    """All sensor outputs of a trajectory, by sensor name (read-only mapping).
+
+    Attributes
+    ----------
+    sensors : mapping of str to SensorChannel
+        Outputs by sensor name.
+    """
 
     sensors: Mapping[str, SensorChannel]
 
@@ -418,6 +468,11 @@ def validate_sensors(vehicle: Vehicle) -> tuple[SensorSpec, ...]:
     ------
     VehicleError
         Naming the file and field, e.g. ``sensors[0].gyro_range``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle whose ``sensors`` are checked.
     """
     src = vehicle.source or None
     out = []

@@ -419,6 +419,11 @@ def validate_surfaces(vehicle: Vehicle) -> None:
     ------
     VehicleError
         Naming ``vehicle.source`` and the field, e.g. ``surfaces[1].chord_root``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle whose ``surfaces`` are checked.
     """
     for i, s in enumerate(vehicle.surfaces):
         _surface_rows(s, i, vehicle.source)

@@ -115,7 +115,15 @@ def section_coefficients_k(alpha: float, par: np.ndarray) -> tuple[float, float,
 
 @dataclass(frozen=True)
 class SectionCoefficients:
-    """Section coefficients at the angles asked for (arrays like ``alpha``)."""
+    """Section coefficients at the angles asked for (arrays like ``alpha``).
+
+    Attributes
+    ----------
+    alpha : numpy.ndarray
+        Angle of attack [rad].
+    lift, drag, moment : numpy.ndarray
+        Section lift, drag and quarter-chord moment coefficients [-].
+    """
 
     alpha: np.ndarray
     lift: np.ndarray
@@ -127,6 +135,13 @@ def helmbold_slope(aspect_ratio: float, *, a0: float = 2.0 * np.pi) -> float:
     """Finite-wing lift slope [1/rad] at ``aspect_ratio`` from the section slope ``a0``.
 
     Helmbold's formula (Anderson eq. 5.81), see the module docstring.
+
+    Parameters
+    ----------
+    aspect_ratio : float
+        Aspect ratio of the wing [-].
+    a0 : float
+        Section lift slope [1/rad].
     """
     if not (np.isfinite(aspect_ratio) and aspect_ratio > 0):
         raise ModelError(f"aspect_ratio must be positive, got {aspect_ratio}")

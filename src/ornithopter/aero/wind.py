@@ -155,7 +155,13 @@ def _vector3(value, name: str) -> np.ndarray:
 
 
 def constant_wind(wind_ned) -> WindField:
-    """A constant wind ``wind_ned``, NED components [m/s] (``(-3, 0, 0)``: from the north)."""
+    """A constant wind ``wind_ned``, NED components [m/s] (``(-3, 0, 0)``: from the north).
+
+    Parameters
+    ----------
+    wind_ned : array_like, shape (3,)
+        Wind velocity, NED components [m/s].
+    """
     return WindField(0.0, 1.0, _vector3(wind_ned, "wind_ned")[None, :])
 
 
@@ -217,7 +223,15 @@ def discrete_gust(
 
 @dataclass(frozen=True)
 class DrydenParameters:
-    """Dryden turbulence intensities [m/s] and scale lengths [m] (u, v, w)."""
+    """Dryden turbulence intensities [m/s] and scale lengths [m] (u, v, w).
+
+    Attributes
+    ----------
+    sigma : numpy.ndarray, shape (3,)
+        Intensities (u, v, w) [m/s].
+    length : numpy.ndarray, shape (3,)
+        Scale lengths (u, v, w) [m].
+    """
 
     sigma: tuple[float, float, float]
     length: tuple[float, float, float]
@@ -260,6 +274,19 @@ def dryden_psd(omega: np.ndarray, *, sigma: float, length: float, airspeed: floa
     ``omega`` [rad/s]; ``sigma`` [m/s] intensity, ``length`` [m] scale, ``airspeed`` [m/s];
     ``component`` is "u" (longitudinal form) or "v"/"w" (lateral/vertical form);
     ``integral_0^inf Phi d omega = sigma**2``.
+
+    Parameters
+    ----------
+    omega : array_like
+        Circular frequency [rad/s].
+    sigma : float
+        Intensity [m/s].
+    length : float
+        Scale length [m].
+    airspeed : float
+        Airspeed [m/s].
+    component : {"u", "v", "w"}
+        Longitudinal, lateral or vertical form.
     """
     w = np.asarray(omega, dtype=float)
     x = length * w / airspeed

@@ -96,7 +96,15 @@ class MassProperties:
 
 @dataclass(frozen=True)
 class Momentum:
-    """Linear momentum [kg m/s] and angular momentum about the system CoM [kg m^2/s], NED."""
+    """Linear momentum [kg m/s] and angular momentum about the system CoM [kg m^2/s], NED.
+
+    Attributes
+    ----------
+    linear : numpy.ndarray, shape (3,)
+        Linear momentum, NED [kg m/s].
+    angular : numpy.ndarray, shape (3,)
+        Angular momentum about the system CoM, NED [kg m^2/s].
+    """
 
     linear: np.ndarray
     angular: np.ndarray

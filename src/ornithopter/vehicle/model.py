@@ -194,7 +194,17 @@ class Surface:
 
 @dataclass(frozen=True)
 class Actuator:
-    """An actuator (flapping drive, servo): ``kind`` and read-only ``params``."""
+    """An actuator (flapping drive, servo): ``kind`` and read-only ``params``.
+
+    Attributes
+    ----------
+    name : str
+        Actuator name.
+    kind : str
+        "flapping_drive" or "servo".
+    params : mapping
+        Its parameters from the file (read-only; units in the file's comments).
+    """
 
     name: str
     kind: str
@@ -206,7 +216,17 @@ class Actuator:
 
 @dataclass(frozen=True)
 class Sensor:
-    """A sensor (IMU, magnetometer, wing angle): ``kind`` and read-only ``params``."""
+    """A sensor (IMU, magnetometer, wing angle): ``kind`` and read-only ``params``.
+
+    Attributes
+    ----------
+    name : str
+        Sensor name.
+    kind : str
+        "imu", "magnetometer" or "wing_angle".
+    params : mapping
+        Its parameters from the file (read-only).
+    """
 
     name: str
     kind: str
