@@ -575,8 +575,16 @@ def _initial_guess(prob: _Shooting, model: FlightModel, guess: Any, symmetric: b
     if isinstance(guess, AveragedTrim):
         av = guess
     elif guess is None:
-        av = averaged_trim(model, airspeed=prob.V, climb=prob.gamma, turn_rate=prob.psidot,
-                           altitude=prob.altitude, symmetric=symmetric)
+        try:
+            av = averaged_trim(model, airspeed=prob.V, climb=prob.gamma,
+                               turn_rate=prob.psidot, altitude=prob.altitude,
+                               symmetric=symmetric)
+        except TrimError:
+            if symmetric:
+                raise
+            # a turn (or the full problem) from the straight-flight averaged trim
+            av = averaged_trim(model, airspeed=prob.V, climb=prob.gamma,
+                               altitude=prob.altitude, symmetric=True)
     else:
         raise ModelError("guess must be a PeriodicTrim, an AveragedTrim or None")
     x = np.array(av.state, float)
