@@ -43,9 +43,9 @@ print({MARKER!r} + json.dumps(res))
 """
 
 
-def discover(only: list[str] | None = None) -> list[Path]:
+def discover(only: list[str] | None = None, *, directory: Path = HERE) -> list[Path]:
     """The benchmark scripts, sorted by name (optionally only those named ``only``)."""
-    paths = sorted(HERE.glob("bench_*.py"))
+    paths = sorted(Path(directory).glob("bench_*.py"))
     if only:
         wanted = {n.removeprefix("bench_").removesuffix(".py") for n in only}
         paths = [p for p in paths if p.stem.removeprefix("bench_") in wanted]
@@ -155,13 +155,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", help="benchmark names (e.g. multibody) to run")
     ap.add_argument("--timeout", type=float, default=240.0, help="per benchmark [s]")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks.md")
+    ap.add_argument("--dir", type=Path, default=HERE, help="where the bench_*.py scripts are")
     args = ap.parse_args(argv)
 
     started = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M")
     mach = machine()
     t0 = time.perf_counter()
     results = []
-    for path in discover(args.only):
+    for path in discover(args.only, directory=args.dir):
         print(f"running {path.name} ...", file=sys.stderr, flush=True)
         res = run_one(path, args.timeout)
         status = "FAILED: " + res["error"] if "error" in res else "ok"

@@ -132,3 +132,19 @@ def test_kane_prescribed_is_consistent_with_forward():
     vdf, tau_back = km.prescribed_dynamics(p, v, vd[6:])
     np.testing.assert_allclose(vdf, vd[:6], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(tau_back, tau, rtol=1e-9, atol=1e-13)
+
+
+def test_oracle_comparison_detects_a_small_model_error():
+    """The comparison can fail: moving one wing's CoM by 1 mm shows up far above 1e-9."""
+    import dataclasses
+
+    veh = orn.load_vehicle()
+    wing = veh.bodies[1]
+    moved = dataclasses.replace(wing, com=np.add(wing.com, [0.0, 1e-3, 0.0]))
+    wrong = dataclasses.replace(veh, bodies=(veh.bodies[0], moved, *veh.bodies[2:]))
+    km = kane_model(veh)
+    mo = mujoco_oracle(wrong)
+    rng = np.random.default_rng(9)
+    p, v = random_state(rng, veh.n_joints)
+    assert relative_error(mo.forward(p, v), km.forward_dynamics(p, v)) > 1e-6
+    assert relative_error(mo.mass_matrix(p), km.mass_matrix(p)) > 1e-6
