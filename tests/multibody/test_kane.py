@@ -91,3 +91,34 @@ def test_prescribed_dynamics(pair):
         w_a = max(w_a, relative_error(vdf, kvdf))
         w_t = max(w_t, relative_error(tau, ktau))
     assert max(w_a, w_t) < TOL, (w_a, w_t)
+
+
+def test_kinematics(pair):
+    """Body poses, body Jacobians (CoM) and point Jacobians against Kane's partial velocities."""
+    sys, km, name = pair
+    rng = np.random.default_rng(3)
+    w_pose = w_jac = w_pt = 0.0
+    for p, *_ in list(_states(name, sys.n_j))[:20]:
+        poses = sys.body_poses(p)
+        k_rot, k_org = km.body_poses(p)
+        w_pose = max(w_pose, float(np.max(np.abs(poses.rotation - k_rot))),
+                     float(np.max(np.abs(poses.origin - k_org))))
+        for i in range(sys.n_b):
+            w_jac = max(w_jac, relative_error(sys.body_jacobian(p, i), km.body_jacobian(p, i)))
+            point = rng.uniform(-0.3, 0.3, 3)
+            w_pt = max(w_pt, relative_error(sys.point_jacobian(p, i, point),
+                                            km.point_jacobian(p, i, point)))
+    assert w_pose < 1e-13, w_pose
+    assert max(w_jac, w_pt) < TOL, (w_jac, w_pt)
+
+
+def test_energies(pair):
+    """Kinetic energy (sympy's sum over bodies) and potential energy (gravity + springs)."""
+    sys, km, name = pair
+    w_t = w_u = 0.0
+    for p, v, *_ in _states(name, sys.n_j):
+        t_ref = km.kinetic_energy(p, v)
+        w_t = max(w_t, abs(sys.kinetic_energy(p, v) - t_ref) / abs(t_ref))
+        u_ref = km.potential_energy(p)
+        w_u = max(w_u, abs(sys.potential_energy(p) - u_ref) / max(abs(u_ref), 1.0))
+    assert max(w_t, w_u) < TOL, (w_t, w_u)

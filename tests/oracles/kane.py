@@ -24,6 +24,7 @@ serves every spring setting. The lambdified functions are cached per vehicle geo
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -70,6 +71,11 @@ class KaneModel:
     build_seconds: float
     _mass: Callable
     _forcing: Callable
+    _jac: Callable
+    _poses: Callable
+    _kinetic: Callable
+    masses: np.ndarray
+    coms: np.ndarray
 
     @property
     def n_v(self) -> int:
@@ -105,6 +111,47 @@ class KaneModel:
         if external is not None:
             f = f + np.asarray(external, dtype=float)
         return np.linalg.solve(self.mass_matrix(p), f)
+
+    @property
+    def n_b(self) -> int:
+        return 1 + self.n_j
+
+    def _jacobians(self, p) -> np.ndarray:
+        theta, _ = self._split(p)
+        return np.asarray(self._jac(*theta), dtype=float).reshape(self.n_b, 9, self.n_v)
+
+    def body_jacobian(self, p, i: int) -> np.ndarray:
+        """(6, n_v): CoM velocity and angular velocity of body ``i``, in its own axes.
+
+        The rows are Kane's partial velocities (coefficients of the generalized speeds).
+        """
+        return self._jacobians(p)[i, :6]
+
+    def point_jacobian(self, p, i: int, point) -> np.ndarray:
+        """(3, n_v): velocity of a point fixed on body ``i`` (body ``i`` axes and frame)."""
+        jac = self._jacobians(p)[i]
+        pt = np.asarray(point, dtype=float)
+        skew = np.array([[0.0, -pt[2], pt[1]], [pt[2], 0.0, -pt[0]], [-pt[1], pt[0], 0.0]])
+        return jac[6:9] - skew @ jac[3:6]
+
+    def body_poses(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (n_b, 3, 3) and origin (n_b, 3) of every body frame in fuselage axes."""
+        theta, _ = self._split(p)
+        out = np.asarray(self._poses(*theta), dtype=float).reshape(self.n_b, 3, 4)
+        return out[:, :, :3], out[:, :, 3]
+
+    def kinetic_energy(self, p, v) -> float:
+        """sympy's kinetic energy sum of 1/2 m v_G^2 + 1/2 w . I w over the bodies [J]."""
+        theta, _ = self._split(p)
+        return float(self._kinetic(*theta, *np.asarray(v, dtype=float)))
+
+    def potential_energy(self, p) -> float:
+        """-sum m g z_G (NED z of each CoM) + sum 1/2 k theta^2 [J]."""
+        p = np.asarray(p, dtype=float)
+        rot, org = self.body_poses(p)
+        c_nb = dcm_from_quat(p[3:7])
+        z = p[2] + (c_nb @ (np.einsum("bij,bj->bi", rot, self.coms) + org).T)[2]
+        return float(-G0 * self.masses @ z + 0.5 * self.stiffness @ p[7:] ** 2)
 
     def prescribed_dynamics(self, p, v, theta_dd, *, external=None) -> KanePrescribed:
         """Fuselage accelerations and joint torques for prescribed joint accelerations.
@@ -147,8 +194,7 @@ def kane_model(veh: Vehicle) -> KaneModel:
         _CACHE[key] = model
     stiffness = np.array([b.joint.stiffness for b in veh.bodies[1:]], dtype=float)
     damping = np.array([b.joint.damping for b in veh.bodies[1:]], dtype=float)
-    return KaneModel(model.n_j, stiffness, damping, model.build_seconds,
-                     model._mass, model._forcing)
+    return dataclasses.replace(model, stiffness=stiffness, damping=damping)
 
 
 def _num(x: float) -> sm.Expr:
@@ -187,6 +233,7 @@ def _derive(veh: Vehicle) -> KaneModel:
     o0.set_vel(n_frame, uf[0] * fus.x + uf[1] * fus.y + uf[2] * fus.z)
     frames = [fus]
     origins = [o0]
+    com_points = []
     down_vec = down[0] * fus.x + down[1] * fus.y + down[2] * fus.z
 
     bodies = []
@@ -218,11 +265,14 @@ def _derive(veh: Vehicle) -> KaneModel:
         if b.mass > 0.0 or np.any(np.asarray(b.inertia) != 0.0):
             g = o.locatenew(f"G{i}", _vec(frame, b.com))
             g.v2pt_theory(o, n_frame, frame)
+            com_points.append(g)
             inn = np.asarray(b.inertia, dtype=float)
             dyad = me.inertia(frame, *(_num(inn[a, c]) for a, c in
                                        ((0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (2, 0))))
             bodies.append(me.RigidBody(f"R{i}", g, frame, _num(b.mass), (dyad, g)))
             loads.append((g, _num(b.mass * G0) * down_vec))
+        else:
+            com_points.append(o)
 
     kd = [sm.diff(th, me.dynamicsymbols._t) - thd for th, thd in zip(theta, thetad)]
     q_ind = theta
@@ -235,13 +285,37 @@ def _derive(veh: Vehicle) -> KaneModel:
     mass = kane.mass_matrix
     forcing = kane.forcing
 
+    # kinematics: partial velocities (CoM, angular, frame origin) in each body's own axes
+    rows = []
+    pose_rows = []
+    for i, frame in enumerate(frames):
+        comps = []
+        for vec in (com_points[i].vel(n_frame), frame.ang_vel_in(n_frame),
+                    origins[i].vel(n_frame)):
+            comps.extend(vec.to_matrix(frame))
+        rows.append(sm.Matrix(comps).jacobian(speeds))
+        rot = fus.dcm(frame)
+        org = origins[i].pos_from(o0).to_matrix(fus)
+        pose_rows.append(rot.row_join(org))
+    jac = sm.Matrix.vstack(*rows)
+    poses = sm.Matrix.vstack(*pose_rows)
+    kinetic = me.kinetic_energy(n_frame, *bodies)
+
     th_s = sm.symbols(f"x0:{n_j}") if n_j else ()
     v_s = sm.symbols(f"v0:{6 + n_j}")
     sub = dict(zip(theta, th_s)) | dict(zip(speeds, v_s))
     mass = me.msubs(mass, sub)
     forcing = me.msubs(forcing, sub)
+    jac = me.msubs(jac, sub)
+    poses = me.msubs(poses, sub)
+    kinetic = me.msubs(kinetic, sub)
     f_mass = sm.lambdify(list(th_s), mass, modules="numpy", cse=True)
     f_forcing = sm.lambdify([*th_s, *down, *v_s, *tau, *kk, *cc], forcing,
                             modules="numpy", cse=True)
+    f_jac = sm.lambdify(list(th_s), jac, modules="numpy", cse=True)
+    f_poses = sm.lambdify(list(th_s), poses, modules="numpy", cse=True)
+    f_kin = sm.lambdify([*th_s, *v_s], kinetic, modules="numpy", cse=True)
+    masses = np.array([b.mass for b in veh.bodies], dtype=float)
+    coms = np.array([np.asarray(b.com, dtype=float) for b in veh.bodies])
     return KaneModel(n_j, np.zeros(n_j), np.zeros(n_j), time.perf_counter() - t0,
-                     f_mass, f_forcing)
+                     f_mass, f_forcing, f_jac, f_poses, f_kin, masses, coms)
