@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,7 +72,7 @@ THREAD_ENV: Mapping[str, str] = MappingProxyType({
     "NUMBA_NUM_THREADS": "1",
 })
 
-_RESERVED = ("index", "key", "status", "error_type", "error_message", "wall_time")
+_RESERVED = ("index", "key", "status", "error_type", "error_message", "warnings", "wall_time")
 
 
 # ---------------------------------------------------------------------- JSON canonical form
@@ -275,9 +276,12 @@ def _execute(function: Callable[..., Mapping[str, Any]], index: int, key: str,
     for k, v in params.items():
         row[f"param_{k}"] = v if not isinstance(v, (list, dict)) else _canonical(v)
     t0 = time.perf_counter()
+    caught: list[warnings.WarningMessage] = []
     try:
-        out = function(dict(params), context, np.random.SeedSequence(seed[0],
-                                                                     spawn_key=seed[1]))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            out = function(dict(params), context,
+                           np.random.SeedSequence(seed[0], spawn_key=seed[1]))
         if not isinstance(out, Mapping):
             raise TypeError(f"the item function returned {type(out).__name__}, not a mapping")
         values = {}
@@ -292,6 +296,8 @@ def _execute(function: Callable[..., Mapping[str, Any]], index: int, key: str,
     else:
         row.update(status="ok", error_type="", error_message="")
         row.update(values)
+    msgs = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught))
+    row["warnings"] = "; ".join(msgs)[:2000]
     row["wall_time"] = time.perf_counter() - t0
     return row
 
@@ -500,15 +506,16 @@ class _WorkerSetup:
         _worker_setup(self.warm)
 
 
-def _worker_setup(warm: Sequence[str]) -> dict[str, Any]:
+def _worker_setup(warm: Sequence[str], *, limit_threads: bool = True) -> dict[str, Any]:
+    """Limit numba to one thread (BLAS is limited by the environment the worker was started
+    with, :data:`THREAD_ENV`) and run the ``warm()`` of each module in ``warm``."""
     import importlib
 
-    for k, v in THREAD_ENV.items():
-        os.environ.setdefault(k, v)
-    with contextlib.suppress(Exception):
-        import numba
+    if limit_threads:
+        with contextlib.suppress(Exception):
+            import numba
 
-        numba.set_num_threads(1)
+            numba.set_num_threads(1)
     t0 = time.perf_counter()
     for name in warm:
         mod = importlib.import_module(name)
@@ -634,7 +641,7 @@ def run_batch(plan: BatchPlan, *, out: str | os.PathLike[str], scheduler: str | 
     try:
         if todo and serial:
             t0 = time.perf_counter()
-            _worker_setup(plan.warm)
+            _worker_setup(plan.warm, limit_threads=False)
             warm_time = time.perf_counter() - t0
             for it in todo:
                 record(_execute(plan.function, it.index, it.key, it.params, plan.context,

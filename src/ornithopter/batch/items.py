@@ -411,7 +411,8 @@ def _as_grid(name: str, values: Any, *, allow_none: bool = False) -> list[float 
 
 def sweep_plan(*, airspeeds: Any, frequencies: Any = None, com_shifts: Any = 0.0,
                vehicle: Any = None, n_steps: int = 200, altitude: float = 10.0,
-               frequency_tol: float = 1e-4, max_trims: int = 8, seed: int = 0) -> BatchPlan:
+               frequency_tol: float = 1e-4, max_trims: int = 8, neutral_tol: float = 1e-3,
+               seed: int = 0) -> BatchPlan:
     """Plan a stability sweep: periodic trim and Floquet multipliers over a grid.
 
     Grid: airspeed × flapping frequency × composite-CoM shift (item order: airspeed
@@ -439,6 +440,10 @@ def sweep_plan(*, airspeeds: Any, frequencies: Any = None, com_shifts: Any = 0.0
         Tolerance [Hz] of the frequency match.
     max_trims : int
         Trims per item at most (secant iterations).
+    neutral_tol : float
+        Tolerance of the neutral-direction check of :func:`ornithopter.linear.floquet`
+        (north, east, altitude at the frozen trim density, heading, and the phase along the
+        orbit; these multipliers are excluded from the spectral radius).
     seed : int
         Master seed (the items are deterministic; it only enters the keys).
 
@@ -455,13 +460,15 @@ def sweep_plan(*, airspeeds: Any, frequencies: Any = None, com_shifts: Any = 0.0
         raise ModelError(f"n_steps must be an integer >= 8, got {n_steps!r}")
     if isinstance(max_trims, bool) or not isinstance(max_trims, int) or max_trims < 2:
         raise ModelError(f"max_trims must be an integer >= 2, got {max_trims!r}")
-    if not (math.isfinite(frequency_tol) and frequency_tol > 0):
-        raise ModelError(f"frequency_tol must be positive, got {frequency_tol!r}")
+    for name, v in (("frequency_tol", frequency_tol), ("neutral_tol", neutral_tol)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ModelError(f"{name} must be a positive number, got {v!r}")
     doc = _vehicle_document(vehicle)
     params = [{"airspeed": v, "frequency": f, "com_shift": c}
               for v in V for f in F for c in C]
     context = {"vehicle": doc, "n_steps": int(n_steps), "altitude": float(altitude),
-               "frequency_tol": float(frequency_tol), "max_trims": int(max_trims)}
+               "frequency_tol": float(frequency_tol), "max_trims": int(max_trims),
+               "neutral_tol": float(neutral_tol)}
     return make_plan(sweep_item, params, context=context, seed=int(seed), kind="sweep",
                      warm=("ornithopter.sim", "ornithopter.linear.trim"))
 
@@ -528,18 +535,24 @@ def sweep_item(params: Mapping[str, Any], context: Mapping[str, Any],
         |μ| apart from the neutral multipliers), ``stable``, ``n_unstable``,
         ``multipliers_abs`` (all |μ|, decreasing), ``floquet_error`` (Richardson estimate).
     """
+    from ornithopter.aero.atmosphere import isa_density_k
     from ornithopter.linear.floquet_analysis import floquet
-    from ornithopter.linear.linearize import linearize
+    from ornithopter.linear.linearize import linearize, neutral_directions
+    from ornithopter.sim.flight import FlightModel
+    from ornithopter.vehicle.loader import vehicle_from_dict
 
     doc = _shift_com(context["vehicle"], float(params["com_shift"]))
-    model = _build_model(doc, "<sweep>")
+    alt = float(context["altitude"])
+    # density frozen at the trim altitude: altitude is then an exact neutral direction
+    model = FlightModel(vehicle_from_dict(doc, source="<sweep>"),
+                        density=float(isa_density_k(alt)))
     tr, n_trims = _trim_at_frequency(model, float(params["airspeed"]), params["frequency"],
-                                     n_steps=int(context["n_steps"]),
-                                     altitude=float(context["altitude"]),
+                                     n_steps=int(context["n_steps"]), altitude=alt,
                                      tol=float(context["frequency_tol"]),
                                      max_trims=int(context["max_trims"]))
     ltp = linearize(model, tr)
-    fl = floquet(ltp, neutral=getattr(ltp, "neutral", None))
+    fl = floquet(ltp, neutral=neutral_directions(model, tr, ltp),
+                 neutral_tol=float(context["neutral_tol"]))
     mu = np.abs(fl.multipliers)
     neutral_idx = {nm.index for nm in fl.neutral}
     rest = np.array([m for i, m in enumerate(mu) if i not in neutral_idx])
@@ -549,6 +562,7 @@ def sweep_item(params: Mapping[str, Any], context: Mapping[str, Any],
            "pitch": pitch, "trim_residual": float(tr.residual.norm), "n_trims": n_trims,
            "spectral_radius": float(fl.spectral_radius), "stable": bool(fl.stable),
            "n_unstable": int(np.sum(rest > 1.0)), "n_neutral": len(neutral_idx),
+           "neutral": ",".join(nm.name for nm in fl.neutral),
            "multipliers_abs": np.sort(mu)[::-1], "floquet_error": float(fl.error_estimate)}
     for k, v in tr.controls.items():
         out[k] = float(v)
