@@ -122,3 +122,14 @@ def test_energies(pair):
         u_ref = km.potential_energy(p)
         w_u = max(w_u, abs(sys.potential_energy(p) - u_ref) / max(abs(u_ref), 1.0))
     assert max(w_t, w_u) < TOL, (w_t, w_u)
+
+
+def test_momentum(pair):
+    """Linear momentum and angular momentum about the system CoM (NED) against sympy's."""
+    sys, km, name = pair
+    w = 0.0
+    for p, v, *_ in list(_states(name, sys.n_j))[:20]:
+        lin, ang = sys.momentum(p, v)
+        k_lin, k_ang = km.momentum(p, v)
+        w = max(w, relative_error(lin, k_lin), relative_error(ang, k_ang))
+    assert w < TOL, w

@@ -74,6 +74,7 @@ class KaneModel:
     _jac: Callable
     _poses: Callable
     _kinetic: Callable
+    _momenta: Callable
     masses: np.ndarray
     coms: np.ndarray
 
@@ -144,6 +145,21 @@ class KaneModel:
         """sympy's kinetic energy sum of 1/2 m v_G^2 + 1/2 w . I w over the bodies [J]."""
         theta, _ = self._split(p)
         return float(self._kinetic(*theta, *np.asarray(v, dtype=float)))
+
+    def momentum(self, p, v) -> tuple[np.ndarray, np.ndarray]:
+        """Linear momentum and angular momentum about the system CoM, both in NED.
+
+        sympy gives P and H about the fuselage origin O in fuselage axes; about the system
+        CoM C, H_C = H_O - r_C x P (r_C from O), then both are rotated by C_nb.
+        """
+        p = np.asarray(p, dtype=float)
+        theta, _ = self._split(p)
+        out = np.asarray(self._momenta(*theta, *np.asarray(v, dtype=float)), dtype=float)
+        lin, ang_o = out.reshape(2, 3)
+        rot, org = self.body_poses(p)
+        r_c = self.masses @ (np.einsum("bij,bj->bi", rot, self.coms) + org) / self.masses.sum()
+        c_nb = dcm_from_quat(p[3:7])
+        return c_nb @ lin, c_nb @ (ang_o - np.cross(r_c, lin))
 
     def potential_energy(self, p) -> float:
         """-sum m g z_G (NED z of each CoM) + sum 1/2 k theta^2 [J]."""
@@ -300,6 +316,8 @@ def _derive(veh: Vehicle) -> KaneModel:
     jac = sm.Matrix.vstack(*rows)
     poses = sm.Matrix.vstack(*pose_rows)
     kinetic = me.kinetic_energy(n_frame, *bodies)
+    momenta = me.linear_momentum(n_frame, *bodies).to_matrix(fus).col_join(
+        me.angular_momentum(o0, n_frame, *bodies).to_matrix(fus))
 
     th_s = sm.symbols(f"x0:{n_j}") if n_j else ()
     v_s = sm.symbols(f"v0:{6 + n_j}")
@@ -309,13 +327,15 @@ def _derive(veh: Vehicle) -> KaneModel:
     jac = me.msubs(jac, sub)
     poses = me.msubs(poses, sub)
     kinetic = me.msubs(kinetic, sub)
+    momenta = me.msubs(momenta, sub)
     f_mass = sm.lambdify(list(th_s), mass, modules="numpy", cse=True)
     f_forcing = sm.lambdify([*th_s, *down, *v_s, *tau, *kk, *cc], forcing,
                             modules="numpy", cse=True)
     f_jac = sm.lambdify(list(th_s), jac, modules="numpy", cse=True)
     f_poses = sm.lambdify(list(th_s), poses, modules="numpy", cse=True)
     f_kin = sm.lambdify([*th_s, *v_s], kinetic, modules="numpy", cse=True)
+    f_mom = sm.lambdify([*th_s, *v_s], momenta, modules="numpy", cse=True)
     masses = np.array([b.mass for b in veh.bodies], dtype=float)
     coms = np.array([np.asarray(b.com, dtype=float) for b in veh.bodies])
     return KaneModel(n_j, np.zeros(n_j), np.zeros(n_j), time.perf_counter() - t0,
-                     f_mass, f_forcing, f_jac, f_poses, f_kin, masses, coms)
+                     f_mass, f_forcing, f_jac, f_poses, f_kin, f_mom, masses, coms)
