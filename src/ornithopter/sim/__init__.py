@@ -23,6 +23,9 @@ _EXPORTS: dict[str, str] = {
     "FlightModel": "flight",
     "FlightParams": "flight",
     "simulate": "simulation",
+    "simulate_closed_loop": "closed_loop",
+    "SampledFeedback": "closed_loop",
+    "ClosedLoopResult": "closed_loop",
 }
 
 
