@@ -545,7 +545,7 @@ def _identify_servo(log: Any, model: Any, rng: np.random.Generator) -> Identifie
     from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, output_error
 
     t = np.asarray(log["t"], dtype=float)
-    step = 5
+    step = 1  # every sample: the model holds u over each interval (zero-order hold)
     t = t[::step]
     u = np.asarray(log["elevator"], dtype=float)[::step]
     x = np.asarray(log["tail_pitch"], dtype=float)[::step]

@@ -1,0 +1,126 @@
+"""The end-to-end job (ornithopter.pipeline): each stage checked against something outside
+the pipeline — the simulation's true parameters, the true attitude, the nonlinear model's
+response — and the isolation of failing stages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ornithopter as orn
+from ornithopter.errors import ModelError
+from ornithopter.pipeline import STAGES, PipelineResult, run_pipeline
+
+
+@pytest.fixture(scope="module")
+def result() -> PipelineResult:
+    seen: list[tuple[str, float]] = []
+    res = run_pipeline(quick=True, seed=0, progress=lambda k, t, f: seen.append((k, f)))
+    res_progress = {k for k, _ in seen}
+    assert res_progress == {k for k, _ in STAGES}
+    return res
+
+
+def test_every_stage_ran(result: PipelineResult) -> None:
+    assert [s.key for s in result.stages] == [k for k, _ in STAGES]
+    bad = [(s.key, s.status, s.message) for s in result.stages if not s.ok]
+    assert bad == []
+
+
+def test_mass_variation_matches_direct_mass_properties(result: PipelineResult) -> None:
+    v = result.value("vehicle")
+    from ornithopter.vehicle.analysis import stroke_positions
+
+    sys_ = orn.MultibodySystem(v.vehicle)
+    k = 7  # any sample of the stroke
+    mp = sys_.mass_properties(stroke_positions(v.vehicle, float(v.variation.phase[k])))
+    np.testing.assert_allclose(v.variation.com[k], mp.com, atol=1e-12)
+    assert v.total_mass == pytest.approx(float(mp.mass), rel=1e-12)
+
+
+def test_strokes_match_the_simulated_flapping_frequency(result: PipelineResult) -> None:
+    log = result.value("flight").log
+    st = result.value("processing").strokes
+    # each detected stroke's frequency vs the drive state averaged over that stroke
+    f_true = [np.mean(log["flap_freq"][(log.t >= a) & (log.t < a + p)])
+              for a, p in zip(st.t_start, st.period)]
+    np.testing.assert_allclose(st.frequency, f_true, rtol=0.02)
+
+
+def test_attitude_estimate_close_to_truth(result: PipelineResult) -> None:
+    p = result.value("processing")
+    err = np.degrees(p.attitude_error)
+    assert np.sqrt(np.mean(err[err.size // 2:] ** 2)) < 5.0
+
+
+def test_identified_actuators_match_the_truth(result: PipelineResult) -> None:
+    models = {m.key: m for m in result.value("identification").models}
+    drive, servo = models["drive"], models["servo"]
+    veh_drive = orn.FlightModel().actuators.drive
+    np.testing.assert_allclose(drive.truth[:2], [veh_drive.time_constant, veh_drive.gain])
+    # within 5 % and 6 Cramér-Rao bounds of the true values
+    for m in (drive, servo):
+        for est, se, true in zip(m.estimates, m.std_err, m.truth):
+            if true != 0:
+                assert abs(est - true) < 0.05 * abs(true), (m.key, est, true)
+            assert abs(est - true) < 6 * se + 1e-3, (m.key, est, se, true)
+    assert drive.r2 > 0.9 and servo.r2 > 0.99
+
+
+def test_wing_regression_predicts_unseen_data(result: PipelineResult) -> None:
+    models = {m.key: m for m in result.value("identification").models}
+    z = models["wing_aero_fz"]
+    # measured/predicted are the validation part of the record (not used in the fit)
+    resid = z.measured - z.predicted
+    assert np.sqrt(np.mean(resid**2)) < 0.5 * np.std(z.measured)
+
+
+def test_trim_amplitudes_from_the_orbit(result: PipelineResult) -> None:
+    t = result.value("trim")
+    tr = t.trim
+    assert tr.residual.norm < 1e-6
+    o = tr.orbit
+    assert t.pitch_rate_amplitude == pytest.approx(0.5 * np.ptp(o["gyro_y"]))
+    assert t.heave_amplitude > 5.0  # strongly periodic heave (book: up to 46.1 m/s^2)
+
+
+def test_periodic_lqr_stabilises_the_nonlinear_model(result: PipelineResult) -> None:
+    c = result.value("control")
+    assert c.periodic.spectral_radius < 1.0
+    cl = result.value("closed_loop")
+    # the real test: the nonlinear model returns to the orbit under the periodic LQR
+    assert cl.final_error["periodic LQR"] < 0.1
+    assert cl.final_error["periodic LQR"] < cl.final_error["open loop"]
+
+
+def test_log_mode_runs_processing_and_identification(result: PipelineResult, tmp_path) -> None:
+    path = tmp_path / "flight.parquet"
+    orn.write_log(result.value("flight").log, path)
+    res = run_pipeline(log=path, seed=0)
+    assert [s.key for s in res.stages] == ["processing", "identification"]
+    assert all(s.ok for s in res.stages)
+    a = {m.key: m for m in res.value("identification").models}["drive"]
+    b = {m.key: m for m in result.value("identification").models}["drive"]
+    np.testing.assert_allclose(a.estimates, b.estimates, rtol=1e-6)
+
+
+def test_a_failing_stage_is_reported_and_the_rest_continue(tmp_path) -> None:
+    # a log without wing-angle, IMU or actuator channels: processing fails (no strokes),
+    # identification skips each model with the reason; nothing raises
+    t = np.arange(0.0, 2.0, 0.01)
+    log = orn.FlightLog(t, {"u": np.full_like(t, 5.0)})
+    res = run_pipeline(log=log)
+    assert res["processing"].status == "failed"
+    assert res["processing"].message
+    ident = res["identification"]
+    assert ident.ok and ident.value.models == ()
+    assert any("flap_freq" in s for s in ident.value.skipped)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ModelError):
+        run_pipeline(seed=-1)
+    with pytest.raises(ModelError):
+        run_pipeline(vehicle=3.0)
+    with pytest.raises(TypeError):
+        run_pipeline(quik=True)
