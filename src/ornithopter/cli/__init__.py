@@ -27,7 +27,7 @@ app = typer.Typer(
 )
 
 # command modules: each defines ``register(app)``
-_COMMANDS = ("vehicle", "simulate", "demo")
+_COMMANDS = ("vehicle", "simulate", "demo", "batch")
 
 
 def _register() -> None:
