@@ -1,0 +1,468 @@
+"""Feedback designs for the flight model about a periodic trim, their linear comparison, and
+their nonlinear closed-loop evaluation (SPEC §7, issue 6 item 7).
+
+Three designs, all run as a discrete controller at K samples per stroke (h = T / K) with a
+zero-order hold and a computation delay τ (:class:`ornithopter.sim.closed_loop.SampledFeedback`):
+
+``lqr``
+    Continuous LQR on the stroke-averaged LTI model (Ā, B̄) (python-control ``lqr``; Anderson
+    & Moore 1990, ch. 3), the gain held constant over the stroke.
+``periodic``
+    Stroke-synchronous periodic LQR on the ZOH-sampled, delay-augmented LTP model
+    (:func:`ornithopter.control.discrete_controller`; Bittanti & Colaneri, *Periodic
+    Systems*, 2009, ch. 13): one gain per phase sample.
+``filtered``
+    The averaged-model LQR gain fed the stroke-filtered deviation (moving average over one
+    stroke, W = K), so the stroke ripple is not fed back (Grauer & Hubbard 2013 feed back
+    cycle-averaged motion); its multipliers come from
+    :func:`ornithopter.control.stroke_filtered_loop`.
+
+Controlled states: the LTP model without the neutral directions (position, heading, crank
+phase, SPEC §7); a symmetric (longitudinal) trim is controlled longitudinally with throttle
+and elevator. Weights follow Bryson's rule (Bryson & Ho, *Applied Optimal Control*, 1975,
+§5.4): Q = diag(1 / x_max²), R = diag(1 / u_max²); the sampled designs use Q h, R h per
+sample so the costs compare with the continuous one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ornithopter.control.analysis import LoopMargins, loop_margins
+from ornithopter.control.averaged import LQRResult, lqr
+from ornithopter.control.filtered import stroke_filtered_loop
+from ornithopter.control.periodic import closed_loop_multipliers, periodic_lq_cost
+from ornithopter.control.sampled import discrete_controller
+from ornithopter.errors import ModelError
+from ornithopter.linear.lifting import PeriodicDiscreteSystem, discretize
+from ornithopter.linear.ltp import LinearModel, LTPModel
+from ornithopter.sim.closed_loop import ClosedLoopResult, SampledFeedback, simulate_closed_loop
+from ornithopter.sim.flight import FlightModel
+
+__all__ = [
+    "BRYSON",
+    "LATERAL_STATES",
+    "LONGITUDINAL_STATES",
+    "DesignRow",
+    "DispersionResult",
+    "FlightDesign",
+    "compare_flight_designs",
+    "design",
+    "disperse_robustness",
+    "reduced_plant",
+]
+
+LONGITUDINAL_STATES = ("att_y", "u", "w", "q", "flap_freq", "tail_pitch_servo_pos",
+                       "tail_pitch_servo_rate")
+LATERAL_STATES = ("att_x", "v", "p", "r", "tail_roll_servo_pos", "tail_roll_servo_rate")
+#: Bryson's rule scales: the largest acceptable deviation of each state / input [SI].
+BRYSON: Mapping[str, float] = {
+    "att_x": 0.1, "att_y": 0.1, "u": 1.0, "v": 1.0, "w": 1.0, "p": 1.0, "q": 1.0, "r": 1.0,
+    "flap_freq": 1.0, "tail_pitch_servo_pos": 0.2, "tail_pitch_servo_rate": 5.0,
+    "tail_roll_servo_pos": 0.2, "tail_roll_servo_rate": 5.0, "throttle": 0.2,
+    "elevator": 0.2, "rudder": 0.2}
+
+
+@dataclass(frozen=True, eq=False)
+class FlightDesign:
+    """A feedback design for the flight model and its linear evaluation.
+
+    Attributes
+    ----------
+    kind : str
+        "lqr", "periodic" or "filtered".
+    feedback : SampledFeedback
+        The controller to fly (:func:`ornithopter.sim.closed_loop.simulate_closed_loop`).
+    plant : LTPModel
+        The reduced LTP plant (controlled states and inputs).
+    averaged : LinearModel
+        Its stroke average.
+    sampled : PeriodicDiscreteSystem
+        The ZOH-sampled, delay-augmented plant the multipliers are computed on.
+    multipliers : ndarray of complex
+        Closed-loop characteristic multipliers over one stroke, by decreasing modulus.
+    spectral_radius : float
+    stable : bool
+    cost : float
+        trace(P_0) of the LQ cost of the sampled loop from phase 0 (expected cost from
+        x₀ ~ N(0, I) in Bryson-scaled weights) [-]; inf when unstable, nan for ``filtered``
+        (the filter states make it a different quadratic form).
+    margins : tuple of LoopMargins
+        Loop-at-a-time margins on the averaged model of the stroke-mean gain (an LTI
+        approximation for ``periodic``).
+    lqr : LQRResult or None
+        The averaged-model LQR behind ``lqr`` and ``filtered``.
+    Q, R : ndarray
+        Continuous weights (diagonals) [1 / unit²].
+    open_loop_radius : float
+        Spectral radius of the sampled open loop (controlled states only).
+    """
+
+    kind: str
+    feedback: SampledFeedback
+    plant: LTPModel
+    averaged: LinearModel
+    sampled: PeriodicDiscreteSystem
+    multipliers: NDArray[np.complex128]
+    spectral_radius: float
+    stable: bool
+    cost: float
+    margins: tuple[LoopMargins, ...]
+    lqr: LQRResult | None
+    Q: NDArray[np.float64]
+    R: NDArray[np.float64]
+    open_loop_radius: float
+
+
+def reduced_plant(ltp: LTPModel, *, states: Sequence[str], inputs: Sequence[str]) -> LTPModel:
+    """The LTP model restricted to ``states`` and ``inputs`` (rows and columns selected).
+
+    Parameters
+    ----------
+    ltp : LTPModel
+        From :func:`ornithopter.linearize`.
+    states, inputs : sequence of str
+        Names to keep, in the order given.
+
+    Returns
+    -------
+    LTPModel
+    """
+    if not isinstance(ltp, LTPModel):
+        raise ModelError(f"ltp must be an LTPModel, got {type(ltp).__name__}")
+    try:
+        ix = [ltp.state_names.index(s) for s in states]
+        iu = [ltp.input_names.index(s) for s in inputs]
+    except ValueError as exc:
+        raise ModelError(f"unknown state or input: {exc}") from None
+    A = ltp.A[:, ix][:, :, ix]
+    B = ltp.B[:, ix][:, :, iu]
+    return LTPModel(A, B, ltp.period, state_names=tuple(states), input_names=tuple(inputs),
+                    independent_variable=ltp.independent_variable)
+
+
+def _default_channels(trim: Any, ltp: LTPModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    sym = bool(getattr(trim, "symmetric", False))
+    want = LONGITUDINAL_STATES if sym else (*LONGITUDINAL_STATES, *LATERAL_STATES)
+    states = tuple(s for s in want if s in ltp.state_names)
+    inputs = tuple(s for s in ltp.input_names if not (sym and s == "rudder"))
+    return states, inputs
+
+
+def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "periodic",
+           "filtered"] = "lqr", *, samples_per_stroke: int = 20, delay: float | None = None,
+           states: Sequence[str] | None = None, inputs: Sequence[str] | None = None,
+           scales: Mapping[str, float] | None = None) -> FlightDesign:
+    """Design a discrete feedback controller for ``model`` about ``trim``.
+
+    Parameters
+    ----------
+    model : FlightModel
+    trim : PeriodicTrim
+        The orbit (``ornithopter.trim``).
+    ltp : LTPModel
+        ``ornithopter.linearize(model, trim)`` (time as the independent variable).
+    kind : {"lqr", "periodic", "filtered"}
+        Module docstring.
+    samples_per_stroke : int
+        K: the controller samples at K / T [Hz]; T / K must be a multiple of the trim grid
+        step T / trim.n_steps for the closed-loop simulation.
+    delay : float, optional
+        Computation delay τ [s]; default one step of the trim grid, T / trim.n_steps.
+    states, inputs : sequence of str, optional
+        Controlled states and inputs (default: module docstring).
+    scales : mapping, optional
+        Bryson scales overriding :data:`BRYSON` [state / input units].
+
+    Returns
+    -------
+    FlightDesign
+    """
+    if not isinstance(model, FlightModel):
+        raise ModelError(f"model must be a FlightModel, got {type(model).__name__}")
+    if kind not in ("lqr", "periodic", "filtered"):
+        raise ModelError(f"kind must be 'lqr', 'periodic' or 'filtered', got {kind!r}")
+    K = samples_per_stroke
+    if isinstance(K, bool) or int(K) != K or K < 2:
+        raise ModelError(f"samples_per_stroke must be an integer >= 2, got {K!r}")
+    K = int(K)
+    T = float(trim.period)
+    tau = T / int(trim.n_steps) if delay is None else float(delay)
+    if not (math.isfinite(tau) and 0.0 <= tau < T / K):
+        raise ModelError(f"delay must be in [0, T / K) = [0, {T / K:.4g}) s, got {delay!r}")
+    ds, di = _default_channels(trim, ltp)
+    states = ds if states is None else tuple(states)
+    inputs = di if inputs is None else tuple(inputs)
+    sc = dict(BRYSON)
+    if scales is not None:
+        for k_, v in scales.items():
+            if not (math.isfinite(v) and v > 0):
+                raise ModelError(f"scale of {k_!r} must be positive, got {v!r}")
+            sc[str(k_)] = float(v)
+    try:
+        Qd = np.array([1.0 / sc[s] ** 2 for s in states])
+        Rd = np.array([1.0 / sc[s] ** 2 for s in inputs])
+    except KeyError as exc:
+        raise ModelError(f"no Bryson scale for {exc}; give scales=") from None
+    red = reduced_plant(ltp, states=states, inputs=inputs)
+    avg = red.averaged()
+    h = T / K
+    n, m = len(states), len(inputs)
+    sampled = discretize(red, n_samples=K, delay=tau)
+    nz = sampled.n_states
+    Qz = np.zeros((nz, nz))
+    Qz[:n, :n] = np.diag(Qd * h)
+    Rh = np.diag(Rd * h)
+    free = discretize(red, n_samples=K, delay=0.0)
+    mu_open = closed_loop_multipliers(free, np.zeros((m, n)))
+    lq: LQRResult | None = None
+    if kind == "periodic":
+        ctl = discrete_controller(red, Qd * h, Rd * h, n_samples=K, delay=tau,
+                                  method="lifted")
+        gains = np.array(ctl.gains)
+        mean_gain = gains[:, :, :n].mean(axis=0)
+    else:
+        lq = lqr(avg, Qd, Rd)
+        gains = np.zeros((1, m, nz))
+        gains[0, :, :n] = lq.K
+        mean_gain = np.asarray(lq.K)
+    window = K if kind == "filtered" else 1
+    if kind == "filtered":
+        fl = stroke_filtered_loop(sampled, np.broadcast_to(gains, (K, m, nz)), window=K)
+        mu = np.asarray(fl.multipliers)
+        cost = float("nan")
+    else:
+        Gk = np.broadcast_to(gains, (K, m, nz))
+        mu = np.asarray(closed_loop_multipliers(sampled, Gk))
+        P = periodic_lq_cost(sampled, Gk, Qz, Rh)
+        cost = float(np.trace(P[0]))
+    rho = float(np.max(np.abs(mu)))
+    margins = loop_margins(avg, mean_gain)
+    fb_gains = gains if kind == "periodic" else gains[:, :, :n]
+    fb = SampledFeedback(fb_gains, states, inputs, K, delay=tau, window=window, name=kind)
+    return FlightDesign(kind=kind, feedback=fb, plant=red, averaged=avg, sampled=sampled,
+                        multipliers=mu, spectral_radius=rho, stable=rho < 1.0, cost=cost,
+                        margins=margins, lqr=lq, Q=Qd, R=Rd,
+                        open_loop_radius=float(np.max(np.abs(mu_open))))
+
+
+@dataclass(frozen=True)
+class DesignRow:
+    """One row of the design comparison.
+
+    Attributes
+    ----------
+    kind : str
+    stable_linear : bool
+        All sampled closed-loop multipliers inside the unit circle.
+    spectral_radius : float
+        Of the sampled closed loop [-].
+    cost : float
+        LQ cost trace(P_0) [-] (nan for ``filtered``).
+    gain_margin_db : float
+        Smallest loop-at-a-time gain margin over the inputs [dB] (inf when none).
+    phase_margin_deg : float
+        Smallest phase margin [deg].
+    converged : bool
+        The nonlinear closed loop returned toward the orbit: last stroke's phase-0 error
+        below a tenth of the first (Bryson-scaled).
+    decay_per_stroke : float
+        Geometric-mean ratio of successive phase-0 errors [-] (< 1: decaying).
+    final_error : float
+        Bryson-scaled RMS phase-0 error at the last stroke [-].
+    saturation : float
+        Fraction of samples with a saturated command [-].
+    """
+
+    kind: str
+    stable_linear: bool
+    spectral_radius: float
+    cost: float
+    gain_margin_db: float
+    phase_margin_deg: float
+    converged: bool
+    decay_per_stroke: float
+    final_error: float
+    saturation: float
+
+
+def _row(d: FlightDesign, r: ClosedLoopResult) -> DesignRow:
+    scale = np.array([BRYSON.get(s, 1.0) for s in d.feedback.states])
+    e = r.stroke_error(scale)
+    if r.diverged or e.size < 2 or not np.all(np.isfinite(e)):
+        conv, decay, fin = False, float("inf"), float("inf")
+    else:
+        conv = bool(e[-1] < 0.1 * e[0])
+        decay = float((e[-1] / e[0]) ** (1.0 / (e.size - 1))) if e[0] > 0 else 0.0
+        fin = float(e[-1])
+    gm = min((m.gain_margin for m in d.margins), default=float("inf"))
+    pm = min((m.phase_margin for m in d.margins), default=float("inf"))
+    gm_db = 20.0 * math.log10(gm) if math.isfinite(gm) and gm > 0 else float(gm)
+    sat = float(np.mean(np.any(r.saturated, axis=1))) if r.saturated.size else 0.0
+    return DesignRow(d.kind, d.stable, d.spectral_radius, d.cost, gm_db, float(pm), conv,
+                     decay, fin, sat)
+
+
+def compare_flight_designs(model: FlightModel, trim: Any, designs: Sequence[FlightDesign], *,
+                           strokes: int = 12, dx0: np.ndarray | None = None,
+                           wind: Any = None, seed: int = 0
+                           ) -> tuple[tuple[DesignRow, ...], tuple[ClosedLoopResult, ...]]:
+    """Fly each design from the same perturbed state (and wind) and tabulate the comparison.
+
+    Parameters
+    ----------
+    model : FlightModel
+    trim : PeriodicTrim
+    designs : sequence of FlightDesign
+    strokes : int
+        Flight length [strokes].
+    dx0 : (n_x - 1,), optional
+        Initial deviation (reduced coordinates); default δw = +1 m/s and δθ = 0.1 rad.
+    wind : WindField, optional
+        Gust or turbulence.
+    seed : int
+        Seed.
+
+    Returns
+    -------
+    (rows, runs)
+        A :class:`DesignRow` and a :class:`~ornithopter.sim.closed_loop.ClosedLoopResult`
+        per design.
+    """
+    from ornithopter.sim.closed_loop import reduced_names
+
+    if isinstance(strokes, bool) or int(strokes) != strokes or strokes < 2:
+        raise ModelError(f"strokes must be an integer >= 2, got {strokes!r}")
+    if dx0 is None:
+        names = reduced_names(model)
+        dx0 = np.zeros(len(names))
+        dx0[names.index("w")] = 1.0
+        dx0[names.index("att_y")] = 0.1
+    rows, runs = [], []
+    for d in designs:
+        r = simulate_closed_loop(model, d.feedback, int(strokes) * float(trim.period) + 1e-9,
+                                 trim=trim, dx0=dx0, wind=wind, seed=seed)
+        rows.append(_row(d, r))
+        runs.append(r)
+    return tuple(rows), tuple(runs)
+
+
+@dataclass(frozen=True, eq=False)
+class DispersionResult:
+    """Nonlinear closed-loop robustness over dispersed identified parameters.
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        ``surface.parameter`` names dispersed.
+    nominal, std : ndarray
+        Nominal values and 1-σ (Cramér–Rao) standard deviations used.
+    samples : ndarray, shape (N, p)
+        The dispersed values, θ ~ N(θ̂, diag σ²) (seeded).
+    converged : ndarray of bool, shape (N,)
+        The loop settled: the stroke-to-stroke change of the phase-0 state fell below half
+        its first value (convergence to the dispersed model's own orbit).
+    settle_ratio : ndarray, shape (N,)
+        Last / first stroke-to-stroke change (Bryson-scaled) [-].
+    fraction_converged : float
+    """
+
+    parameters: tuple[str, ...]
+    nominal: NDArray[np.float64]
+    std: NDArray[np.float64]
+    samples: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+    settle_ratio: NDArray[np.float64]
+    fraction_converged: float
+
+
+def _with_surface_params(model: FlightModel, values: Mapping[str, float]) -> FlightModel:
+    veh = model.vehicle
+    surfs = list(veh.surfaces)
+    for key, val in values.items():
+        sname, _, pname = key.partition(".")
+        idx = next((i for i, s in enumerate(surfs) if s.name == sname), None)
+        if idx is None or pname not in surfs[idx].params:
+            raise ModelError(f"no surface parameter {key!r}")
+        params = dict(surfs[idx].params)
+        params[pname] = float(val)
+        surfs[idx] = dataclasses.replace(surfs[idx], params=params)
+    return FlightModel(dataclasses.replace(veh, surfaces=tuple(surfs)), surfaces=model.surfaces,
+                       density=model.density)
+
+
+def disperse_robustness(model: FlightModel, trim: Any, flight_design: FlightDesign, *,
+                        std: Mapping[str, float], n: int = 8, strokes: int = 10,
+                        seed: int = 0) -> DispersionResult:
+    """Fly one controller on models whose identified parameters are dispersed.
+
+    The parameters θ (surface coefficients, e.g. ``{"tail.cn_alpha": σ, "tail.cd90": σ}``)
+    are drawn from N(θ̂, diag σ²) with σ their Cramér–Rao bounds (Maine & Iliff, NASA RP
+    1168, 1986, ch. 4: the CR bound is the covariance of an efficient estimator). Each
+    dispersed model is flown under the *nominal* controller from the nominal trim state;
+    its own periodic orbit differs, so convergence is judged by the stroke-to-stroke change
+    of the phase-0 state decaying (a Poincaré map converging to its fixed point).
+
+    Parameters
+    ----------
+    model : FlightModel
+    trim : PeriodicTrim
+        Nominal trim.
+    flight_design : FlightDesign
+    std : mapping
+        ``"surface.parameter"`` -> 1-σ [parameter units].
+    n : int
+        Number of dispersed models.
+    strokes : int
+        Flight length [strokes] (≥ 4).
+    seed : int
+        Seed of the dispersion.
+
+    Returns
+    -------
+    DispersionResult
+    """
+    if not std:
+        raise ModelError("std must name at least one parameter")
+    if isinstance(n, bool) or int(n) != n or n < 1:
+        raise ModelError(f"n must be a positive integer, got {n!r}")
+    if isinstance(strokes, bool) or int(strokes) != strokes or strokes < 4:
+        raise ModelError(f"strokes must be an integer >= 4, got {strokes!r}")
+    names = tuple(std)
+    nominal = []
+    for key in names:
+        sname, _, pname = key.partition(".")
+        s = next((s for s in model.vehicle.surfaces if s.name == sname), None)
+        if s is None or pname not in s.params:
+            raise ModelError(f"no surface parameter {key!r}")
+        nominal.append(float(s.params[pname]))
+    theta0 = np.array(nominal)
+    sig = np.array([float(std[k]) for k in names])
+    if not np.all(np.isfinite(sig)) or np.any(sig < 0):
+        raise ModelError("std must be non-negative")
+    rng = np.random.default_rng(seed)
+    samples = theta0 + sig * rng.standard_normal((int(n), theta0.size))
+    scale = np.array([BRYSON.get(s, 1.0) for s in flight_design.feedback.states])
+    conv = np.zeros(int(n), dtype=bool)
+    ratio = np.full(int(n), np.inf)
+    for i, th in enumerate(samples):
+        mi = _with_surface_params(model, dict(zip(names, th, strict=True)))
+        r = simulate_closed_loop(mi, flight_design.feedback,
+                                 int(strokes) * float(trim.period) + 1e-9, trim=trim,
+                                 seed=seed)
+        if r.diverged or r.stroke_deviation.shape[0] < 3:
+            continue
+        ch = np.sqrt(np.mean((np.diff(r.stroke_deviation, axis=0) / scale) ** 2, axis=1))
+        if np.all(np.isfinite(ch)) and ch[0] > 0:
+            ratio[i] = ch[-1] / ch[0]
+            conv[i] = ratio[i] < 0.5
+    for a in (theta0, sig, samples, conv, ratio):
+        a.setflags(write=False)
+    return DispersionResult(names, theta0, sig, samples, conv, ratio, float(conv.mean()))
