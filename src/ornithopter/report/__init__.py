@@ -14,6 +14,8 @@ from typing import Any
 _EXPORTS: dict[str, str] = {
     "plot_vehicle": "ornithopter.report.vehicle_plot",
     "save_figure": "ornithopter.report.vehicle_plot",
+    "stability_map": "ornithopter.report.batch_plots",
+    "montecarlo_summary": "ornithopter.report.batch_plots",
 }
 
 __all__ = sorted(_EXPORTS)
