@@ -27,7 +27,7 @@ app = typer.Typer(
 )
 
 # command modules: each defines ``register(app)``
-_COMMANDS = ("vehicle", "simulate", "demo", "batch")
+_COMMANDS = ("vehicle", "simulate", "demo", "batch", "control")
 
 
 def _register() -> None:

@@ -1,0 +1,131 @@
+"""``ornithopter control``: design feedback about the periodic trim, fly it in closed loop on
+the nonlinear model, print the LTI-vs-LTP comparison table and write the response plots."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+_DESIGNS = ("lqr", "periodic", "filtered")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def control(
+        design: str = typer.Option("periodic", "--design",
+                                   help="Design to fly and plot: lqr | periodic | filtered "
+                                        "(the table always compares all three)."),
+        out: Path = typer.Option(..., "--out", "-o", help="Output folder (created)."),
+        airspeed: float | None = typer.Option(None, "--airspeed",
+                                              help="Trim airspeed [m/s] (default 8)."),
+        samples: int = typer.Option(20, "--samples",
+                                    help="Controller samples per stroke (divides 100)."),
+        delay_steps: int = typer.Option(1, "--delay-steps",
+                                        help="Computation delay in steps of T/100."),
+        strokes: int = typer.Option(12, "--strokes", help="Closed-loop flight [strokes]."),
+        gust: float = typer.Option(0.0, "--gust",
+                                   help="Peak of a 1-cosine updraft gust [m/s] (0: none)."),
+        dispersions: int = typer.Option(0, "--dispersions",
+                                        help="Fly N models with dispersed tail coefficients."),
+        vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML file."),
+        seed: int = typer.Option(0, "--seed", help="Random seed."),
+    ) -> None:
+        """Design LQR (averaged model), periodic LQR (lifted LTP) and stroke-filtered LQR,
+        fly them on the nonlinear model from a perturbed trim state, compare them.
+
+        Writes DIR/closed_loop.png, DIR/multipliers.png and DIR/control.json.
+
+        Examples:
+
+          ornithopter control --design periodic --out results/
+
+          ornithopter control --design lqr --gust 1.5 --strokes 20 --out gust/
+        """
+        import numpy as np
+
+        from ornithopter.errors import ModelError
+
+        if design not in _DESIGNS:
+            raise ModelError(f"--design must be one of {', '.join(_DESIGNS)}, got {design!r}")
+        if samples < 2 or 100 % samples:
+            raise ModelError(f"--samples must divide 100 (the trim grid), got {samples}")
+        if delay_steps < 0 or delay_steps >= 100 // samples:
+            raise ModelError(f"--delay-steps must be in [0, {100 // samples}), got {delay_steps}")
+        if strokes < 2:
+            raise ModelError(f"--strokes must be at least 2, got {strokes}")
+        if dispersions < 0:
+            raise ModelError(f"--dispersions must be non-negative, got {dispersions}")
+        if out.exists() and not out.is_dir():
+            raise ModelError(f"--out {str(out)!r} exists and is not a folder")
+        from ornithopter.aero.wind import discrete_gust
+        from ornithopter.control.design import (
+            BRYSON,
+            compare_flight_designs,
+            disperse_robustness,
+        )
+        from ornithopter.control.design import design as make_design
+        from ornithopter.data.io._raw import atomic_write
+        from ornithopter.linear.linearize import linearize
+        from ornithopter.linear.trim import trim as run_trim
+        from ornithopter.report.control_plots import (
+            plot_closed_loop_responses,
+            plot_multipliers_comparison,
+            save_figure,
+        )
+        from ornithopter.sim import FlightModel
+        from ornithopter.vehicle import load_vehicle
+
+        model = FlightModel(load_vehicle(vehicle))
+        typer.echo("trimming ...")
+        tr = run_trim(model, airspeed=airspeed, n_steps=100)
+        ltp = linearize(model, tr)
+        tau = delay_steps * tr.period / 100
+        designs = [make_design(model, tr, ltp, k, samples_per_stroke=samples, delay=tau)
+                   for k in _DESIGNS]
+        wind = None
+        if gust != 0.0:
+            wind = discrete_gust(amplitude=gust, gradient_distance=2.0,
+                                 airspeed=tr.mean_airspeed, start=2 * tr.period,
+                                 duration=(strokes + 1) * tr.period, dt=tr.period / 100)
+        typer.echo(f"flying {len(designs)} designs for {strokes} strokes ...")
+        rows, runs = compare_flight_designs(model, tr, designs, strokes=strokes, wind=wind,
+                                            seed=seed)
+        open_r = designs[0].open_loop_radius
+        typer.echo(f"trim {tr.mean_airspeed:.2f} m/s, T = {tr.period:.4f} s; controller "
+                   f"{samples / tr.period:.1f} Hz, delay {tau * 1e3:.2f} ms; open-loop "
+                   f"spectral radius {open_r:.4f}")
+        head = (f"{'design':<10s}{'stable':>7s}{'rho':>8s}{'cost':>9s}{'GM[dB]':>8s}"
+                f"{'PM[deg]':>9s}{'decay':>8s}{'final':>10s}{'sat':>6s}")
+        typer.echo(head)
+        for r in rows:
+            typer.echo(f"{r.kind:<10s}{'yes' if r.stable_linear else 'no':>7s}"
+                       f"{r.spectral_radius:8.4f}{r.cost:9.3f}{r.gain_margin_db:8.1f}"
+                       f"{r.phase_margin_deg:9.1f}{r.decay_per_stroke:8.3f}"
+                       f"{r.final_error:10.2e}{r.saturation:6.2f}")
+        result = {"trim": {"airspeed": tr.mean_airspeed, "period": tr.period,
+                           "controls": dict(tr.controls)},
+                  "samples_per_stroke": samples, "delay": tau, "gust": gust,
+                  "open_loop_radius": open_r,
+                  "designs": [r.__dict__ for r in rows]}
+        if dispersions:
+            std = {"tail.cn_alpha": 0.1 * 1.5708, "tail.cd90": 0.1 * 1.17}
+            chosen = designs[_DESIGNS.index(design)]
+            dr = disperse_robustness(model, tr, chosen, std=std, n=dispersions,
+                                     strokes=max(strokes, 6), seed=seed)
+            typer.echo(f"dispersed tail cn_alpha, cd90 (1-sigma 10 %): {design} settles on "
+                       f"{dr.fraction_converged:.0%} of {dispersions} models")
+            result["dispersion"] = {"parameters": list(dr.parameters),
+                                    "std": dr.std.tolist(),
+                                    "fraction_converged": dr.fraction_converged,
+                                    "settle_ratio": dr.settle_ratio.tolist()}
+        out.mkdir(parents=True, exist_ok=True)
+        i = _DESIGNS.index(design)
+        scale = np.array([BRYSON.get(s, 1.0) for s in designs[i].feedback.states])
+        save_figure(plot_closed_loop_responses([runs[i]], scale=scale), out / "closed_loop.png")
+        save_figure(plot_multipliers_comparison(designs), out / "multipliers.png")
+        text = json.dumps(result, indent=2, default=float) + "\n"
+        atomic_write(out / "control.json", lambda tmp: tmp.write_text(text))
+        typer.echo(f"wrote {out / 'closed_loop.png'}, {out / 'multipliers.png'}, "
+                   f"{out / 'control.json'}")
