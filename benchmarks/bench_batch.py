@@ -11,6 +11,7 @@ part and the consolidated table are included).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import tempfile
 import time
@@ -24,7 +25,7 @@ from common import result
 def _plan(n: int, seed: int):
     from ornithopter.batch import Dispersion, montecarlo_plan
 
-    return montecarlo_plan(n, duration=1.0, turbulence=2.0, seed=seed,
+    return montecarlo_plan(n, duration=2.0, turbulence=2.0, seed=seed,
                            dispersions=[Dispersion("bodies.fuselage.mass", "normal", 0.03,
                                                    relative=True)])
 
@@ -68,6 +69,7 @@ def run() -> dict:
                         per_item[n] = _timed(_plan(n, 2), cluster.scheduler_address, tmp) / n
             finally:
                 cluster.close()
+    load = os.getloadavg()[0]
     speedup = times[1] / times[2]
     results = [
         result(f"{n_cmp} flights, 1 worker", times[1], "s", target="reference"),
@@ -80,8 +82,10 @@ def run() -> dict:
         results.append(result(f"cost per item, {n} items, 2 workers", per_item[n], "s",
                               peer=f"{sizes[0]} items", ratio=per_item[n] / base,
                               target="flat (ratio ~ 1)"))
+    results.append(result("load average (1 min) after the runs", load, "processes",
+                          target=f"<= {os.cpu_count()} (cores) for a meaningful speed-up"))
     return {"name": "batch", "results": results,
-            "notes": "Monte Carlo items of 1 s of flight (RK4, dt 1 ms, Dryden turbulence, "
+            "notes": "Monte Carlo items of 2 s of flight (RK4, dt 1 ms, Dryden turbulence, "
                      "sensors); loopback LocalCluster, 1 thread per worker; warm-up excluded; "
                      "best of 2 for the 1-vs-2 comparison. The machine is shared with other "
                      "jobs, which lowers the measured speed-up."}
