@@ -18,6 +18,7 @@ _WARMERS: tuple[str, ...] = (
     "ornithopter.sysid.oem",
     "ornithopter.estimation",
     "ornithopter.linear.trim",
+    "ornithopter.linear.linearize",
 )
 
 
