@@ -17,6 +17,7 @@ _WARMERS: tuple[str, ...] = (
     "ornithopter.actuators",
     "ornithopter.sysid.oem",
     "ornithopter.estimation",
+    "ornithopter.estimation.compatibility",
     "ornithopter.linear.trim",
     "ornithopter.linear.linearize",
 )
