@@ -1,6 +1,6 @@
 """Batch scaling on Dask: 2 workers vs 1 on the same batch, and the cost per item as it grows.
 
-Items: coarse Monte Carlo flights (1 s of flight at dt = 1 ms with turbulence, sensors and a
+Items: coarse Monte Carlo flights (2 s of flight at dt = 1 ms with turbulence, sensors and a
 dispersed vehicle, :func:`ornithopter.batch.montecarlo_item`), on loopback LocalClusters
 (processes, one thread per worker, BLAS/numba limited to one thread), warmed by a first
 small batch so that compilation and imports are not timed. Times are the wall time of

@@ -470,7 +470,8 @@ def sweep_plan(*, airspeeds: Any, frequencies: Any = None, com_shifts: Any = 0.0
                "frequency_tol": float(frequency_tol), "max_trims": int(max_trims),
                "neutral_tol": float(neutral_tol)}
     return make_plan(sweep_item, params, context=context, seed=int(seed), kind="sweep",
-                     warm=("ornithopter.sim", "ornithopter.linear.trim"))
+                     warm=("ornithopter.sim", "ornithopter.linear.trim",
+                           "ornithopter.linear.linearize"))
 
 
 def _shift_com(doc: Mapping[str, Any], shift: float) -> dict[str, Any]:
