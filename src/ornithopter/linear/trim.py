@@ -162,6 +162,8 @@ class PeriodicTrim:
         Shooting segments per stroke.
     wall_time : float
         Solver wall time [s].
+    input_names : tuple of str
+        Names of the controls in ``model.input_names`` order (the order of :attr:`u`).
     """
 
     controls: Mapping[str, float]
