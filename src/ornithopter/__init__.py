@@ -33,6 +33,7 @@ _EXPORTS: dict[str, str] = {
     "trim": "ornithopter.linear.trim",
     "linearize": "ornithopter.linear.linearize",
     "floquet": "ornithopter.linear",
+    "simulate_closed_loop": "ornithopter.sim.closed_loop",
 }
 _SUBMODULES = {
     "errors",

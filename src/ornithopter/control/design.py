@@ -193,6 +193,9 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     if isinstance(K, bool) or int(K) != K or K < 2:
         raise ModelError(f"samples_per_stroke must be an integer >= 2, got {K!r}")
     K = int(K)
+    if int(trim.n_steps) % K:
+        raise ModelError(f"samples_per_stroke ({K}) must divide the trim's n_steps "
+                         f"({trim.n_steps}): the controller samples on the trim grid")
     T = float(trim.period)
     tau = T / int(trim.n_steps) if delay is None else float(delay)
     if not (math.isfinite(tau) and 0.0 <= tau < T / K):
