@@ -78,7 +78,7 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
     from ornithopter.data.ensemble import stroke_products
     from ornithopter.data.spectra import amplitude_spectrum
     from ornithopter.data.strokes import detect_strokes
-    from ornithopter.errors import LogError, ModelError
+    from ornithopter.errors import EstimationError, LogError, ModelError
     from ornithopter.rotations import quat_to_euler
 
     say = echo or (lambda msg: typer.echo(msg, err=True))
@@ -113,8 +113,16 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
     if all(f"{k}_{c}" in log for k in ("gyro", "acc") for c in "xyz"):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            est = orn.estimation.estimate_attitude(log, method=method, strokes=strokes,
-                                                   vehicle=veh)
+            try:
+                est = orn.estimation.estimate_attitude(log, method=method, strokes=strokes,
+                                                       vehicle=veh)
+            except EstimationError as exc:
+                if method != "mekf":
+                    raise
+                say(f"warning: {exc}; used the complementary filter instead")
+                method = "complementary"
+                est = orn.estimation.estimate_attitude(log, method=method, strokes=strokes,
+                                                       vehicle=veh)
         for w in caught:
             say(f"warning: {w.message}")
         rows = np.all(np.isfinite(np.column_stack([log[f"gyro_{c}"] for c in "xyz"])), axis=1)
