@@ -27,7 +27,7 @@ app = typer.Typer(
 )
 
 # command modules: each defines ``register(app)``
-_COMMANDS = ("vehicle", "simulate", "demo", "batch", "control", "trim", "linearize")
+_COMMANDS = ("vehicle", "simulate", "demo", "batch", "control", "trim", "linearize", "process")
 
 
 def _register() -> None:
