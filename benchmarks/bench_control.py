@@ -1,0 +1,61 @@
+"""Benchmark: feedback design about the periodic trim and closed-loop nonlinear flight.
+
+Cases: the three designs of :mod:`ornithopter.control.design` (wall time each); one second
+of closed-loop flight (20 samples per stroke, ZOH, delay) against the open-loop
+``orn.simulate`` of the same second on the same RK4 grid (peer: the overhead of the
+sampled loop, one compiled RK4 call per constant-input interval).
+
+Run: ``python benchmarks/bench_control.py`` (prints a JSON dict).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+
+def _best(fn, repeat=3):
+    best = np.inf
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def run() -> dict:
+    import ornithopter as orn
+    from ornithopter.control.design import design
+    from ornithopter.linear.linearize import linearize
+    from ornithopter.sim.closed_loop import simulate_closed_loop
+
+    model = orn.FlightModel()
+    tr = orn.trim(model, n_steps=100)
+    ltp = linearize(model, tr)
+    results = []
+    designs = {}
+    for kind in ("lqr", "periodic", "filtered"):
+        t, designs[kind] = _best(lambda k=kind: design(model, tr, ltp, k), repeat=2)
+        results.append({"case": f"design {kind}", "value": t, "unit": "s", "peer": None,
+                        "ratio": None, "target": "< 5 s"})
+    T = tr.period
+    duration = round(1.0 / T) * T
+    fb = designs["periodic"].feedback
+    simulate_closed_loop(model, fb, T, trim=tr)  # warm
+    t_cl, _ = _best(lambda: simulate_closed_loop(model, fb, duration + 1e-9, trim=tr))
+    t_ol, _ = _best(lambda: orn.simulate(model, duration, controls=tr.controls,
+                                         x0=tr.state0, dt=T / 100, sensors=False))
+    results.append({"case": f"closed loop {duration:.3f} s flight (periodic LQR, "
+                            f"{20 / T:.0f} Hz)", "value": t_cl, "unit": "s",
+                    "peer": "orn.simulate open loop, same grid", "ratio": t_cl / t_ol,
+                    "target": "ratio < 3"})
+    return {"name": "control", "results": results,
+            "notes": "default vehicle, level trim at 8 m/s, 100 RK4 steps per stroke; best "
+                     "of 3 (designs: of 2) on a shared 2-core machine"}
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
