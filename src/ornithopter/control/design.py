@@ -420,7 +420,10 @@ def disperse_robustness(model: FlightModel, trim: Any, flight_design: FlightDesi
         Nominal trim.
     flight_design : FlightDesign
     std : mapping
-        ``"surface.parameter"`` -> 1-σ [parameter units].
+        ``"surface.parameter"`` -> 1-σ [parameter units]: the Cramér–Rao standard errors
+        of an identification (the same names as the output-error flight model's
+        parameters, e.g. ``"tail.cn_alpha"``). The command line uses an *assumed* 10 %
+        of the nominal value for ``tail.cn_alpha`` and ``tail.cd90``.
     n : int
         Number of dispersed models.
     strokes : int

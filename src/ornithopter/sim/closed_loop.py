@@ -11,7 +11,8 @@ The loop (Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3rd 
    body-axis rotation vector of q̄⁻¹ ⊗ q, as in :mod:`ornithopter.linear.linearize`);
    optionally white measurement noise is added;
 2. optionally the deviation is stroke-filtered: the moving average of the last W samples
-   (one stroke when W = K), which removes the stroke-periodic ripple from the feedback;
+   (one stroke when W = K), which removes the stroke-periodic ripple from the feedback
+   (during the first W − 1 samples the average is over the samples taken so far);
 3. the command deviation δu_k = −G_j [x̃_k; δu_{k−1}] is computed with the gain of phase
    index j = round(s_k K) mod K (one gain for an LTI design); the columns of δu_{k−1} exist
    only for delay-aware designs;
