@@ -179,11 +179,28 @@ def test_imu_time_skew_recovered_by_the_reconstruction(flight):
     assert res.delay_std < 1e-3
 
 
-def test_log_wrapper_and_bad_input(flight):
-    veh, log, _imu = flight
+def test_simulators_own_seeded_biases_from_the_log(flight):
+    # orn.simulate(seed=0) draws the IMU turn-on biases from default_rng(0): the gyro's
+    # three first, then its white noise, then the accelerometer's (sensors.apply_channel)
+    veh, log, imu = flight
+    m = int(np.count_nonzero(np.isfinite(log["gyro_x"])))
+    rng = np.random.default_rng(0)
+    bg = imu.gyro.bias_std * rng.standard_normal(3)
+    rng.standard_normal((m, 3))
+    ba = imu.accel.bias_std * rng.standard_normal(3)
+    # references: the log's true position and attitude
+    res = data_compatibility(log, vehicle=veh, estimate=("gyro_bias", "acc_bias", "delay"),
+                             gyro_noise=imu.gyro.noise, acc_noise=imu.accel.noise)
+    assert res.names[-1] == "imu_delay"
+    assert np.all(np.abs(res.gyro_bias - bg) < 3 * res.gyro_bias_std)
+    assert np.all(np.abs(res.acc_bias - ba) < 3 * res.acc_bias_std)
+    assert np.all(res.gyro_bias_std < 5e-4) and np.all(res.acc_bias_std < 1e-2)
+    assert abs(res.delay - np.sqrt(2) / (2 * np.pi * 50.0)) < 3e-4
+
+
+def test_bad_input(flight):
+    _veh, log, _imu = flight
     short = log.slice(0.0, 3.0)
-    res = data_compatibility(short, vehicle=veh, estimate=("gyro_bias",))
-    assert res.names[-3:] == ("gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
     t, gyro, acc = short.t, *(np.column_stack([short[f"{k}_{c}"] for c in "xyz"])
                               for k in ("gyro", "acc"))
     with pytest.raises(EstimationError, match="reference"):
