@@ -26,7 +26,9 @@ def _sweep_table():
 def test_stability_grid_cells():
     t = _sweep_table()
     g = stability_grid(t)
-    assert g.radius.shape == (2, 2, 3)  # the failed 9 m/s item adds no column
+    assert g.radius.shape == (2, 2, 4)  # the failed 9 m/s item is placed, as failed
+    assert g.failed.sum() == 1 and g.failed[1, 1, 3] and np.isnan(g.radius[1, 1, 3])
+    assert np.isnan(g.radius[0, :, 3]).all() and not g.failed[0].any()
     for _, row in t[t["status"] == "ok"].iterrows():
         k = list(g.panels).index(row["param_com_shift"])
         j = list(g.y).index(row["param_frequency"])

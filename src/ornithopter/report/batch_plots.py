@@ -43,6 +43,8 @@ class StabilityGrid:
         Sorted values of the panel parameter (one NaN entry when there is none).
     radius : ndarray, shape (n_panels, n_y, n_x)
         Floquet spectral radius (NaN where the item failed or is missing).
+    failed : ndarray of bool, shape (n_panels, n_y, n_x)
+        Cells whose item failed (e.g. no trim found).
     x_name, y_name, panel_name : str
         The parameter names (``y_name`` may be a result such as ``frequency`` for a
         level-flight sweep, whose frequency is an output).
@@ -52,6 +54,7 @@ class StabilityGrid:
     y: np.ndarray
     panels: np.ndarray
     radius: np.ndarray
+    failed: np.ndarray
     x_name: str
     y_name: str
     panel_name: str | None
@@ -82,23 +85,30 @@ def stability_grid(result: Any, *, x: str = "airspeed", y: str = "frequency",
     StabilityGrid
     """
     table = _table(result)
-    ok = table[table["status"] == "ok"] if "status" in table.columns else table
+    status = table["status"] if "status" in table.columns else None
+    ok = table[status == "ok"] if status is not None else table
     if "spectral_radius" not in ok.columns or ok.empty:
         raise ModelError("the table has no successful sweep items (no spectral_radius)")
     cx, cy = _column(ok, x), _column(ok, y)
     cp = None
     if panel is not None and (f"param_{panel}" in ok.columns or panel in ok.columns):
         cp = _column(ok, panel)
-    xs = np.unique(ok[cx].to_numpy(float))
-    ys = np.unique(np.round(ok[cy].to_numpy(float), 12))
-    ps = np.unique(ok[cp].to_numpy(float)) if cp else np.array([np.nan])
+    # failed items are placed too when their cell is known from the parameters
+    rows = table[table[cx].notna() & table[cy].notna()] if cy in table.columns else ok
+    xs = np.unique(rows[cx].to_numpy(float))
+    ys = np.unique(np.round(rows[cy].to_numpy(float), 12))
+    ps = np.unique(rows[cp].to_numpy(float)) if cp else np.array([np.nan])
     R = np.full((ps.size, ys.size, xs.size), np.nan)
-    for _, row in ok.iterrows():
+    F = np.zeros(R.shape, dtype=bool)
+    for _, row in rows.iterrows():
         i = int(np.searchsorted(xs, float(row[cx])))
         j = int(np.argmin(np.abs(ys - float(row[cy]))))
         k = int(np.searchsorted(ps, float(row[cp]))) if cp else 0
-        R[k, j, i] = float(row["spectral_radius"])
-    return StabilityGrid(x=xs, y=ys, panels=ps, radius=R, x_name=x, y_name=y,
+        if status is not None and row["status"] != "ok":
+            F[k, j, i] = True
+        else:
+            R[k, j, i] = float(row["spectral_radius"])
+    return StabilityGrid(x=xs, y=ys, panels=ps, radius=R, failed=F, x_name=x, y_name=y,
                          panel_name=panel if cp else None)
 
 
@@ -106,8 +116,9 @@ def stability_map(result: Any, *, x: str = "airspeed", y: str = "frequency",
                   panel: str | None = "com_shift") -> Figure:
     """Stability map: the Floquet spectral radius max|μ| over the sweep (SPEC §7).
 
-    The colour is the spectral radius of the non-neutral multipliers; the white contour is
-    |μ| = 1, the stability boundary (stable inside |μ| < 1). With a single y value (e.g. a
+    The colour is the spectral radius of the non-neutral multipliers on a diverging scale
+    centred on 1 (green stable, red unstable); the black contour is |μ| = 1, the stability
+    boundary; crosses mark items that failed (no trim). With a single y value (e.g. a
     level-flight sweep over airspeed only) the panel is a line plot.
 
     Parameters
@@ -121,6 +132,7 @@ def stability_map(result: Any, *, x: str = "airspeed", y: str = "frequency",
     -------
     matplotlib.figure.Figure
     """
+    from matplotlib.colors import TwoSlopeNorm
     from matplotlib.figure import Figure
 
     g = stability_grid(result, x=x, y=y, panel=panel)
@@ -128,23 +140,34 @@ def stability_map(result: Any, *, x: str = "airspeed", y: str = "frequency",
     fig = Figure(figsize=(4.2 * n + 1.0, 3.6), layout="constrained")
     axes = fig.subplots(1, n, squeeze=False)[0]
     vmax = max(1.05, float(np.nanmax(g.radius)))
+    vmin = min(0.95, float(np.nanmin(g.radius)))
+    norm = TwoSlopeNorm(vcenter=1.0, vmin=vmin, vmax=vmax)
+    units = {"airspeed": "m/s", "frequency": "Hz", "com_shift": "m"}
+
+    def label(name: str) -> str:
+        return f"{name} [{units[name]}]" if name in units else name
+
     mappable = None
     for k, ax in enumerate(axes):
         R = g.radius[k]
-        title = "" if g.panel_name is None else f"{g.panel_name} = {g.panels[k]:g}"
+        title = "" if g.panel_name is None else f"{label(g.panel_name)} = {g.panels[k]:g}"
         if g.y.size == 1 or g.x.size == 1:
             xs, vals = (g.x, R[0]) if g.y.size == 1 else (g.y, R[:, 0])
             ax.plot(xs, vals, "o-")
             ax.axhline(1.0, color="k", lw=0.8, ls="--")
-            ax.set_xlabel(g.x_name if g.y.size == 1 else g.y_name)
+            ax.set_xlabel(label(g.x_name if g.y.size == 1 else g.y_name))
             ax.set_ylabel("spectral radius max|μ|")
         else:
             mappable = ax.pcolormesh(g.x, g.y, R, shading="nearest", cmap="RdYlGn_r",
-                                     vmin=0.0, vmax=vmax)
-            if np.nanmin(R) < 1.0 < np.nanmax(R):
-                ax.contour(g.x, g.y, R, levels=[1.0], colors="w", linewidths=1.5)
-            ax.set_xlabel(g.x_name)
-            ax.set_ylabel(g.y_name)
+                                     norm=norm)
+            if np.nanmin(R) < 1.0 < np.nanmax(R) and min(R.shape) > 1:
+                ax.contour(g.x, g.y, R, levels=[1.0], colors="k", linewidths=1.2)
+            jj, ii = np.nonzero(g.failed[k])
+            if ii.size:
+                ax.plot(g.x[ii], g.y[jj], "kx", ms=8, label="failed")
+                ax.legend(loc="upper right", fontsize=8)
+            ax.set_xlabel(label(g.x_name))
+            ax.set_ylabel(label(g.y_name))
         ax.set_title(title)
     if mappable is not None:
         fig.colorbar(mappable, ax=list(axes), label="Floquet spectral radius max|μ|")
