@@ -214,3 +214,28 @@ def test_bad_input(flight):
         time_skew(t, np.ones(t.size), np.ones(t.size))
     with pytest.raises(EstimationError):
         lever_arm_correction(np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3)), [0, 0])
+
+
+def test_scale_factors_on_the_excited_axes(flight):
+    # trimmed symmetric flight excites pitch rate (gyro y) and heave (accelerometer z);
+    # the z scale factor is nearly confounded with the z bias through gravity (s_z g), so
+    # the z-bias bound widens: the test checks both are reported consistently
+    _veh, log, imu = flight
+    rng = np.random.default_rng(77)
+    bg, ba = rng.normal(0.0, 0.005, 3), rng.normal(0.0, 0.05, 3)
+    sg, sa = np.array([0.0, 0.02, 0.0]), np.array([0.0, 0.0, -0.02])
+    spec = dataclasses.replace(
+        imu, gyro=dataclasses.replace(imu.gyro, bias=bg, bias_std=0.0, scale_factor=sg),
+        accel=dataclasses.replace(imu.accel, bias=ba, bias_std=0.0, scale_factor=sa))
+    t, gyro, acc = _imu(log, spec, seed=8)
+    pos, att = _references(log, seed=9)
+    res = reconstruct_flight_path(
+        t, gyro, acc, position=pos, attitude=att, lever_arm=imu.location,
+        estimate=("gyro_bias", "acc_bias", "gyro_scale_y", "acc_scale_z", "delay"),
+        gyro_noise=imu.gyro.noise, acc_noise=imu.accel.noise)
+    assert np.all(np.abs(res.gyro_bias - bg) < 3 * res.gyro_bias_std)
+    assert np.all(np.abs(res.acc_bias - ba) < 3 * res.acc_bias_std)
+    assert abs(res.gyro_scale[1] - sg[1]) < 3 * res.gyro_scale_std[1]
+    assert abs(res.acc_scale[2] - sa[2]) < 3 * res.acc_scale_std[2]
+    assert res.gyro_scale_std[1] < 0.01 and res.acc_scale_std[2] < 0.02
+    assert np.isnan(res.gyro_scale_std[0]) and res.gyro_scale[0] == 0.0  # not estimated
