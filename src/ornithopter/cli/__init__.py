@@ -53,7 +53,10 @@ def fail(message: str) -> typer.Exit:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code instead of raising."""
     try:
-        app(args=argv, standalone_mode=False)
+        # without standalone mode click returns the code of a typer.Exit (e.g. 130)
+        code = app(args=argv, standalone_mode=False)
+        if isinstance(code, int) and code:
+            return code
     except typer.Exit as exc:
         return int(exc.exit_code)
     except OrnithopterError as exc:

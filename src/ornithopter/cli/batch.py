@@ -11,7 +11,10 @@ batch_app = typer.Typer(
     help="Batch runs on Dask: Monte Carlo, stability sweeps, identification of a folder.\n\n"
          "Results go to OUT/parts/*.parquet as items finish and to OUT/results.parquet; a "
          "rerun with the same options skips finished items. A local cluster (loopback, one "
-         "thread per worker) is started unless --scheduler names an existing one.",
+         "thread per worker) is started unless --scheduler names an existing one.\n\n"
+         "Examples:\n\n"
+         "  ornithopter batch sweep --airspeed 6:10:5 -o sweep\n\n"
+         "  ornithopter batch montecarlo --help",
     no_args_is_help=True,
     add_completion=False,
     rich_markup_mode=None,

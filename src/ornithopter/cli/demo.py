@@ -65,12 +65,18 @@ def register(app: typer.Typer) -> None:
                 bar.update(tasks[key], completed=frac)
                 bar.update(overall, completed=keys.index(key) + frac)
 
-            result = run_pipeline(vehicle, log=log, quick=quick, seed=seed,
-                                  progress=progress)
+            try:
+                result = run_pipeline(vehicle, log=log, quick=quick, seed=seed,
+                                      progress=progress)
+            except KeyboardInterrupt:
+                # nothing has been written yet: the outputs are created only at the end
+                typer.echo("error: interrupted (no outputs written)", err=True)
+                raise typer.Exit(code=130) from None
         # everything is written to a temporary folder next to OUT, then moved into place,
         # so an interrupted run (Ctrl-C) leaves no partial outputs
         out.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=out, prefix=".demo-"))
+        interrupted = False
         try:
             flight = result.value("flight")
             written = []
@@ -84,8 +90,13 @@ def register(app: typer.Typer) -> None:
             for name in written:
                 os.chmod(tmp / name, 0o644)
                 os.replace(tmp / name, out / name)
+        except KeyboardInterrupt:
+            interrupted = True
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+        if interrupted:
+            typer.echo("error: interrupted while writing; no partial outputs left", err=True)
+            raise typer.Exit(code=130)
         for s in result.stages:
             if s.status != "ok":
                 typer.echo(f"{s.status}: {s.title}: {s.message}", err=True)
