@@ -27,7 +27,8 @@ app = typer.Typer(
 )
 
 # command modules: each defines ``register(app)``
-_COMMANDS = ("vehicle", "simulate", "demo", "batch", "control", "trim", "linearize", "process")
+_COMMANDS = ("vehicle", "simulate", "demo", "batch", "control", "trim", "linearize", "process",
+             "identify")
 
 
 def _register() -> None:
