@@ -322,9 +322,11 @@ def plot_control(stage: Any) -> Figure:
     ax.plot(m1.real, m1.imag, "x", label="periodic LQR")
     ax.plot(m2.real, m2.imag, "o", mfc="none", label="averaged LQR on the LTP plant")
     ax.set_aspect("equal")
+    ax.set_xlim(-1.1, 1.1)
+    ax.set_ylim(-1.1, 1.6)
     ax.set_xlabel("Re μ [-]")
     ax.set_ylabel("Im μ [-]")
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="upper center", ncols=2)
     return fig
 
 

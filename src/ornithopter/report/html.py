@@ -257,7 +257,8 @@ def _closed_loop(b: _Builder, c: Any) -> None:
     from ornithopter.report import figures as F
 
     b.text(f"Initial perturbation: {c.perturbation}.")
-    b.table(("run", "RMS deviation from the orbit, last stroke [mixed]"),
+    b.table(("run", "RMS deviation from the orbit over the last stroke, each state divided "
+             "by its Bryson scale [-]"),
             list(c.final_error.items()), "Closed-loop nonlinear simulations")
     b.figure(lambda: F.plot_closed_loop(c),
              "Nonlinear simulations from the perturbed trim state: open loop, averaged LQR "
