@@ -18,6 +18,7 @@ from ornithopter.control.design import (
     compare_flight_designs,
     design,
     disperse_robustness,
+    tail_cramer_rao,
 )
 from ornithopter.errors import ModelError
 from ornithopter.sim.closed_loop import (
@@ -145,9 +146,25 @@ def test_recovers_from_a_gust(setup):
     assert e[-1] < 0.05 * e.max()             # and the loop brought it back to the orbit
 
 
+def test_tail_cramer_rao_recovers_the_file_coefficients():
+    """Least squares on the simulated balance recovers the vehicle file's plate
+    coefficients within 3 sigma; sigma shrinks as 1/sqrt of the noise power."""
+    veh = orn.load_vehicle()
+    plate = next(s for s in veh.surfaces if s.name == "tail")
+    truth = np.array([plate.params["cn_alpha"], plate.params["cd90"], plate.params["cd0"]])
+    ident = tail_cramer_rao(veh, seed=1)
+    assert ident.r2 > 0.999
+    assert np.all(np.abs(ident.theta - truth) < 3 * ident.std_err)
+    quiet = tail_cramer_rao(veh, seed=1, force_noise=0.0005)
+    np.testing.assert_allclose(quiet.std_err / ident.std_err, 0.25, rtol=0.1)
+    assert set(ident.std(["tail.cn_alpha"])) == {"tail.cn_alpha"}
+    with pytest.raises(ModelError):
+        tail_cramer_rao(veh, surface="wing_right")
+
+
 def test_dispersed_tail_coefficients(setup):
     model, tr, _, designs = setup
-    std = {"tail.cn_alpha": 0.1 * 1.5708, "tail.cd90": 0.1 * 1.17}
+    std = tail_cramer_rao(model.vehicle).std(["tail.cn_alpha", "tail.cd90"])
     res = disperse_robustness(model, tr, designs["periodic"], std=std, n=2, strokes=6, seed=3)
     assert res.samples.shape == (2, 2)
     assert not np.allclose(res.samples, res.nominal)

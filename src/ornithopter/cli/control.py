@@ -28,7 +28,9 @@ def register(app: typer.Typer) -> None:
         gust: float = typer.Option(0.0, "--gust",
                                    help="Peak of a 1-cosine updraft gust [m/s] (0: none)."),
         dispersions: int = typer.Option(0, "--dispersions",
-                                        help="Fly N models with dispersed tail coefficients."),
+                                        help="Fly N models with the tail plate's coefficients "
+                                             "dispersed by their wind-tunnel Cramer-Rao "
+                                             "bounds."),
         vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML file."),
         seed: int = typer.Option(0, "--seed", help="Random seed."),
     ) -> None:
@@ -64,6 +66,7 @@ def register(app: typer.Typer) -> None:
             BRYSON,
             compare_flight_designs,
             disperse_robustness,
+            tail_cramer_rao,
         )
         from ornithopter.control.design import design as make_design
         from ornithopter.data.io._raw import atomic_write
@@ -110,12 +113,14 @@ def register(app: typer.Typer) -> None:
                   "open_loop_radius": open_r,
                   "designs": [r.__dict__ for r in rows]}
         if dispersions:
-            std = {"tail.cn_alpha": 0.1 * 1.5708, "tail.cd90": 0.1 * 1.17}
+            ident = tail_cramer_rao(model.vehicle, seed=seed)
+            std = ident.std()
             chosen = designs[_DESIGNS.index(design)]
             dr = disperse_robustness(model, tr, chosen, std=std, n=dispersions,
                                      strokes=max(strokes, 6), seed=seed)
-            typer.echo(f"dispersed tail cn_alpha, cd90 (1-sigma 10 %): {design} settles on "
-                       f"{dr.fraction_converged:.0%} of {dispersions} models")
+            sig = ", ".join(f"{k} {v:.3g}" for k, v in std.items())
+            typer.echo(f"dispersed by wind-tunnel Cramer-Rao bounds ({sig}): {design} "
+                       f"settles on {dr.fraction_converged:.0%} of {dispersions} models")
             result["dispersion"] = {"parameters": list(dr.parameters),
                                     "std": dr.std.tolist(),
                                     "fraction_converged": dr.fraction_converged,

@@ -53,10 +53,12 @@ __all__ = [
     "DesignRow",
     "DispersionResult",
     "FlightDesign",
+    "PlateIdentification",
     "compare_flight_designs",
     "design",
     "disperse_robustness",
     "reduced_plant",
+    "tail_cramer_rao",
 ]
 
 LONGITUDINAL_STATES = ("att_y", "u", "w", "q", "flap_freq", "tail_pitch_servo_pos",
@@ -472,3 +474,94 @@ def disperse_robustness(model: FlightModel, trim: Any, flight_design: FlightDesi
     for a in (theta0, sig, samples, conv, ratio):
         a.setflags(write=False)
     return DispersionResult(names, theta0, sig, samples, conv, ratio, float(conv.mean()))
+
+
+@dataclass(frozen=True, eq=False)
+class PlateIdentification:
+    """Flat-plate tail coefficients identified from a simulated wind-tunnel sweep.
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        ``("<surface>.cn_alpha", "<surface>.cd90", "<surface>.cd0")``.
+    theta : ndarray, shape (3,)
+        Estimates [1/rad, -, -].
+    std_err : ndarray, shape (3,)
+        Cramér–Rao bounds (least-squares standard errors with the residual variance).
+    r2 : float
+        Coefficient of determination of the fit [-].
+    n_points : int
+        Balance readings used.
+    """
+
+    parameters: tuple[str, ...]
+    theta: NDArray[np.float64]
+    std_err: NDArray[np.float64]
+    r2: float
+    n_points: int
+
+    def std(self, names: Sequence[str] | None = None) -> dict[str, float]:
+        """``{"surface.parameter": σ}`` for :func:`disperse_robustness`."""
+        keep = self.parameters if names is None else tuple(names)
+        out = {}
+        for k in keep:
+            if k not in self.parameters:
+                raise ModelError(f"{k!r} was not identified ({', '.join(self.parameters)})")
+            out[k] = float(self.std_err[self.parameters.index(k)])
+        return out
+
+
+def tail_cramer_rao(vehicle: Any = None, *, surface: str = "tail", seed: int = 0,
+                    force_noise: float = 0.002) -> PlateIdentification:
+    """Identify the flat-plate tail's (C_Na, C_D90, C_D0) from a simulated balance sweep.
+
+    The plate's normal force (:mod:`ornithopter.aero.tail`) is linear in the coefficients:
+    F·e_n = q̄ S [C_Na sin α_n cos α_n + C_D90 sin α_n |sin α_n| + C_D0 sin α_n], with
+    sin α_n = (u·e_n) / V and u = −v_rel the air velocity seen by the plate. Ordinary least
+    squares on the measured normal force (:func:`ornithopter.sysid.lesq`) gives the
+    estimates; with white Gaussian balance noise their covariance σ²(XᵀX)⁻¹ is the
+    Cramér–Rao bound (Klein & Morelli, *Aircraft System Identification*, 2006, §5.1).
+
+    Parameters
+    ----------
+    vehicle : Vehicle, optional
+        Default: the embedded vehicle.
+    surface : str
+        A ``flat_plate`` surface carried by the tail body.
+    seed : int
+        Seed of the balance noise.
+    force_noise : float
+        Balance force noise 1-σ [N].
+
+    Returns
+    -------
+    PlateIdentification
+    """
+    from ornithopter.aero.model import build_aero
+    from ornithopter.aero.tail import PLATE_COLS
+    from ornithopter.sysid import lesq
+    from ornithopter.sysid.workflows.wind_tunnel import wind_tunnel_sweep
+    from ornithopter.vehicle import load_vehicle
+
+    veh = load_vehicle() if vehicle is None else vehicle
+    names = [s.name for s in veh.surfaces]
+    if surface not in names or veh.surfaces[names.index(surface)].kind != "flat_plate":
+        raise ModelError(f"no flat_plate surface {surface!r}")
+    aero = build_aero(veh, surfaces=[surface])
+    tab = np.asarray(aero.tables.p_tab[0])
+    data = wind_tunnel_sweep(veh, surface=surface, seed=seed, force_noise=force_noise)
+    e_n = tab[PLATE_COLS["e_n"]]
+    a, b, V = data.alpha, data.beta, data.speed
+    v_rel = V[:, None] * np.column_stack([np.cos(a) * np.cos(b), np.sin(b),
+                                          np.sin(a) * np.cos(b)])
+    s = -(v_rel @ e_n) / V
+    c = np.sqrt(np.clip(1.0 - s * s, 0.0, 1.0))
+    qS = 0.5 * data.rho * V**2 * tab[PLATE_COLS["area"]]
+    X = qS[:, None] * np.column_stack([s * c, s * np.abs(s), s])
+    fit = lesq(X, data.force @ e_n)
+    theta = np.array(fit.theta, dtype=float)
+    se = np.array(fit.std_err, dtype=float)
+    theta.setflags(write=False)
+    se.setflags(write=False)
+    return PlateIdentification(tuple(f"{surface}.{p}" for p in ("cn_alpha", "cd90", "cd0")),
+                               theta, se, float(fit.r2), int(data.n_points))
