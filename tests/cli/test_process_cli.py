@@ -98,3 +98,30 @@ def test_subprocess_help_and_error(flight):
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith("error:")
     assert "Traceback" not in r.stderr
+
+
+def test_compatibility_option_recovers_the_seeded_imu_biases(flight):
+    # orn.simulate(seed=1) drew the IMU turn-on biases from default_rng(1): the gyro's
+    # first, then its white noise, then the accelerometer's (sensors.apply_channel)
+    from ornithopter.sensors import ImuSpec, validate_sensors
+
+    d, log, path = flight
+    imu = next(s for s in validate_sensors(orn.load_vehicle()) if isinstance(s, ImuSpec))
+    rng = np.random.default_rng(1)
+    bg = imu.gyro.bias_std * rng.standard_normal(3)
+    rng.standard_normal((int(np.count_nonzero(np.isfinite(log["gyro_x"]))), 3))
+    ba = imu.accel.bias_std * rng.standard_normal(3)
+    out = d / "compat"
+    assert main(["process", str(path), "--out", str(out), "--no-figures",
+                 "--compatibility"]) == 0
+    c = json.loads((out / "compatibility.json").read_text())
+    for i, ax in enumerate("xyz"):
+        g, a = c[f"gyro_bias_{ax}"], c[f"acc_bias_{ax}"]
+        assert abs(g["estimate"] - bg[i]) < 3 * g["std_error"]
+        assert abs(a["estimate"] - ba[i]) < 3 * a["std_error"]
+        assert g["std_error"] < 1e-3 and a["std_error"] < 0.02
+    bare = log.drop(["x", "y", "z"])
+    p = d / "norefs.parquet"
+    orn.write_log(bare, p)
+    assert main(["process", str(p), "--out", str(d / "nr"), "--no-figures",
+                 "--compatibility"]) == 2

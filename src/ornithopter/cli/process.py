@@ -7,6 +7,9 @@ Writes into ``--out DIR`` (every file atomically: temporary file, then rename):
   the detected stroke phase ``stroke_phase_est``;
 * ``strokes.csv`` — the stroke table (start, end, period, frequency, valid);
 * ``cycle_means.csv`` — one row per stroke: the cycle mean of each processed channel;
+* ``compatibility.json`` (with ``--compatibility``) — IMU biases, time skew and their
+  standard errors from flight-path reconstruction against the log's position and
+  attitude references (:mod:`ornithopter.estimation.compatibility`);
 * ``summary.json`` — stroke count, flapping frequency, waveform amplitudes, attitude
   error against the truth when the log has it;
 * figures: ``phase_averages.png`` (q, a_z, wing angle with ±σ bands), ``spectra.png``
@@ -66,7 +69,7 @@ def _first(log: Any, names: tuple[str, ...]) -> str | None:
 
 def run_process(log_path: Path, out: Path, *, columns: str | None = None,
                 vehicle: Path | None = None, method: str = "mekf", figures: bool = True,
-                echo: Any = None) -> dict[str, Any]:
+                compatibility: bool = False, echo: Any = None) -> dict[str, Any]:
     """The work behind ``ornithopter process`` (returns the summary dictionary).
 
     Raises
@@ -158,8 +161,29 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
     for w in caught:
         say(f"warning: {w.message}")
     summary["amplitudes"] = {c: float(products.waveforms[c].amplitude) for c in chans}
+    compat = None
+    if compatibility:
+        from ornithopter.estimation.compatibility import data_compatibility
+        from ornithopter.sensors import ImuSpec, validate_sensors
+
+        need = ["x", "y", "z", "q0", "q1", "q2", "q3"]
+        if any(n not in log for n in need):
+            raise LogError(f"{log_path}: --compatibility needs position (x y z) and attitude "
+                           "(q0..q3) reference channels")
+        imus = [s for s in validate_sensors(veh) if isinstance(s, ImuSpec)]
+        noise = ({"gyro_noise": imus[0].gyro.noise, "acc_noise": imus[0].accel.noise}
+                 if imus else {})
+        res = data_compatibility(log, vehicle=veh, estimate=("gyro_bias", "acc_bias", "delay"),
+                                 **noise)
+        compat = {n: {"estimate": float(v), "std_error": float(e)}
+                  for n, v, e in zip(res.names, res.theta, res.std_error, strict=True)}
+        compat["residual_rms"] = {k: v.tolist() for k, v in res.noise_std.items()}
+        summary["compatibility"] = {"gyro_bias": res.gyro_bias.tolist(),
+                                    "acc_bias": res.acc_bias.tolist(), "imu_delay": res.delay}
     # write
     out.mkdir(parents=True, exist_ok=True)
+    if compat is not None:
+        _atomic_text(out / "compatibility.json", json.dumps(compat, indent=2) + "\n")
     processed = log.with_channels(new, units=units)
     orn.write_log(processed, out / "processed.parquet")
     rows = np.column_stack([strokes.t_start[:-1], strokes.t_start[1:], strokes.period,
@@ -210,10 +234,14 @@ def register(app: typer.Typer) -> None:
             None, "--vehicle", help="Vehicle TOML (magnetic field, IMU); default embedded."),
         method: str = typer.Option("mekf", "--method", help="Attitude: mekf or complementary."),
         figures: bool = typer.Option(True, "--figures/--no-figures", help="Write figures."),
+        compatibility: bool = typer.Option(
+            False, "--compatibility",
+            help="Data compatibility against the log's x y z / q0..q3 references: IMU biases "
+                 "and time skew (compatibility.json)."),
     ) -> None:
         """Detect strokes, phase-average, estimate attitude and write figures for LOG."""
         summary = run_process(log, out, columns=columns, vehicle=vehicle, method=method,
-                              figures=figures)
+                              figures=figures, compatibility=compatibility)
         msg = (f"{summary['n_strokes']} strokes at {summary['flap_frequency_hz']:.3f} Hz "
                f"({summary['stroke_method']}); wrote {out}")
         if "attitude_rms_error_deg" in summary:
