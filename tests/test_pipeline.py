@@ -75,6 +75,20 @@ def test_wing_regression_predicts_unseen_data(result: PipelineResult) -> None:
     assert np.sqrt(np.mean(resid**2)) < 0.5 * np.std(z.measured)
 
 
+def test_tail_polynomial_beats_the_balance_noise(result: PipelineResult) -> None:
+    models = {m.key: m for m in result.value("identification").models}
+    from ornithopter.sysid.workflows import wind_tunnel_sweep
+
+    data = wind_tunnel_sweep(result.value("vehicle").vehicle, seed=result.seed)
+    for key, j in (("tail_CZ", 2), ("tail_Cm", 4)):
+        m = models[key]
+        true = np.asarray(data.true_coefficients)[:, j]
+        # the identified polynomial is close to the noise-free truth (a few noise levels)
+        noise = np.sqrt(np.mean((m.measured - true) ** 2))
+        assert np.sqrt(np.mean((m.predicted - true) ** 2)) < 5 * noise
+        assert m.r2 > 0.98
+
+
 def test_trim_amplitudes_from_the_orbit(result: PipelineResult) -> None:
     t = result.value("trim")
     tr = t.trim

@@ -253,12 +253,14 @@ class IdentifiedModel:
     r2 : float
         Coefficient of determination of the fit [-].
     t : numpy.ndarray
-        Times of the fit [s].
+        Times of the fit [s] (or sample index, see ``x_label``).
     measured, predicted : numpy.ndarray
         Measured output and model output (fit or validation) [unit].
     output : str
         Name and unit of the output.
     note : str
+    x_label : str
+        What ``t`` is (time [s], or the sample index of a wind-tunnel sweep).
     """
 
     key: str
@@ -275,6 +277,7 @@ class IdentifiedModel:
     predicted: np.ndarray
     output: str
     note: str = ""
+    x_label: str = "time [s]"
 
 
 @dataclass(frozen=True, eq=False)
@@ -624,6 +627,32 @@ def _identify_wing(log: Any, channel: str, unit: str) -> IdentifiedModel:
              "strip model, which has no coefficients to compare.")
 
 
+def _identify_tail(vehicle: Any, seed: int, coefficient: str) -> IdentifiedModel:
+    """Tail polynomial from a simulated wind-tunnel sweep (ornithopter.sysid.workflows)."""
+    from ornithopter.sysid.workflows import identify_tail, wind_tunnel_sweep
+
+    data = wind_tunnel_sweep(vehicle, seed=seed)
+    res = identify_tail(data, outputs=(coefficient,)).results[0]
+    cols = ("CX", "CY", "CZ", "Cl", "Cm", "Cn")
+    j = cols.index(coefficient)
+    z = np.asarray(data.coefficients)[:, j]
+    pred = z - np.asarray(res.fit.residuals)
+    true = np.asarray(data.true_coefficients)[:, j]
+    rms_true = float(np.sqrt(np.mean((pred - true) ** 2)))
+    rms_noise = float(np.sqrt(np.mean((z - true) ** 2)))
+    return IdentifiedModel(
+        key=f"tail_{coefficient}", title=f"Tail {coefficient} polynomial (wind-tunnel sweep)",
+        method="stepwise regression (partial F, minimum PSE) on balance data",
+        names=tuple(res.fit.names), units=tuple("-" for _ in res.fit.names),
+        estimates=np.asarray(res.fit.theta, dtype=float),
+        std_err=np.asarray(res.fit.std_err_corrected, dtype=float), truth=None,
+        r2=float(res.fit.r2), t=np.arange(z.size, dtype=float), measured=z, predicted=pred,
+        output=f"{coefficient} [-]", x_label="sweep sample [-]",
+        note=f"{z.size} balance readings over α, β and V; the model's RMS error to the "
+             f"noise-free flat-plate truth {rms_true:.3g} vs the balance noise {rms_noise:.3g} "
+             "(the truth is not a polynomial: its coefficients have no true values)")
+
+
 def _stage_identification(ctx: dict) -> IdentificationStage:
     log = ctx["log"]
     model = ctx.get("model")
@@ -641,6 +670,11 @@ def _stage_identification(ctx: dict) -> IdentificationStage:
                                   "alpha"),
          lambda: _identify_wing(log, "aero_my", "N m")),
     ]
+    if ctx.get("vehicle") is not None and "res_flight" in ctx:
+        jobs += [("tail Z force (wind tunnel)", (),
+                  lambda: _identify_tail(ctx["vehicle"], ctx["seed"], "CZ")),
+                 ("tail pitching moment (wind tunnel)", (),
+                  lambda: _identify_tail(ctx["vehicle"], ctx["seed"], "Cm"))]
     for i, (what, need, job) in enumerate(jobs):
         missing = [c for c in need if c not in log]
         if missing:
@@ -653,8 +687,6 @@ def _stage_identification(ctx: dict) -> IdentificationStage:
             except (OrnithopterError, np.linalg.LinAlgError, ValueError) as exc:
                 skipped.append(f"{what}: {type(exc).__name__}: {exc}")
         ctx["sub"]((i + 1) / len(jobs))
-    skipped.append("tail aerodynamics (wind-tunnel sweeps): no wind-tunnel workflow in "
-                   "ornithopter.sysid yet")
     return IdentificationStage(models=tuple(models), skipped=tuple(skipped))
 
 

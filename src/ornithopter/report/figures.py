@@ -236,7 +236,7 @@ def plot_identified(model: Any) -> Figure:
     ax = fig.subplots()
     ax.plot(model.t, model.measured, lw=0.6, label="measured")
     ax.plot(model.t, model.predicted, lw=0.9, ls="--", label=f"model (R² {model.r2:.3f})")
-    ax.set_xlabel("time [s]")
+    ax.set_xlabel(getattr(model, "x_label", "time [s]"))
     ax.set_ylabel(model.output, fontsize="small")
     ax.legend(fontsize="small", loc="upper right")
     return fig
