@@ -534,8 +534,11 @@ def _client(scheduler: str | None, workers: int, warm: Sequence[str]):
     if scheduler is None:
         env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
         env.update(THREAD_ENV)
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": env,
-                              "distributed.worker.daemon": False}):
+        # (the scheduler's small HTTP server, without the Bokeh dashboard, listens on the
+        # loopback address; a busy default port only moves it)
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}), \
+                warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
             cluster = LocalCluster(processes=True, n_workers=workers, threads_per_worker=1,
                                    host="127.0.0.1", dashboard_address=None,
                                    env=dict(THREAD_ENV), silence_logs=40)
