@@ -7,7 +7,8 @@ from ornithopter.cli import main
 
 def test_control_cli_table_plots_json(tmp_path, capsys):
     out = tmp_path / "ctl"
-    code = main(["control", "--design", "lqr", "--strokes", "4", "--out", str(out)])
+    code = main(["control", "--design", "lqr", "--strokes", "4", "--dispersions", "1",
+                 "--out", str(out)])
     text = capsys.readouterr().out
     assert code == 0, text
     for word in ("lqr", "periodic", "filtered", "rho", "PM[deg]"):
@@ -19,6 +20,8 @@ def test_control_cli_table_plots_json(tmp_path, capsys):
     assert kinds == ["lqr", "periodic", "filtered"]
     assert all(d["stable_linear"] for d in data["designs"])
     assert data["open_loop_radius"] > max(d["spectral_radius"] for d in data["designs"])
+    assert data["dispersion"]["parameters"] == ["tail.cn_alpha", "tail.cd90"]
+    assert "Cramer-Rao" in text
     assert not list(out.glob("*.tmp*"))
 
 

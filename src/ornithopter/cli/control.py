@@ -114,7 +114,7 @@ def register(app: typer.Typer) -> None:
                   "designs": [r.__dict__ for r in rows]}
         if dispersions:
             ident = tail_cramer_rao(model.vehicle, seed=seed)
-            std = ident.std()
+            std = ident.std(["tail.cn_alpha", "tail.cd90"])  # cd0 is barely identified
             chosen = designs[_DESIGNS.index(design)]
             dr = disperse_robustness(model, tr, chosen, std=std, n=dispersions,
                                      strokes=max(strokes, 6), seed=seed)
