@@ -9,8 +9,9 @@ Stages (SPEC §1; Grauer & Hubbard 2013, chapters 2-8, in the book's order):
 3. ``processing`` stroke detection, phase-averaged (ensemble) waveforms with ±σ bands and
                   attitude from the multiplicative EKF with the stroke-mean reference (SPEC §5);
 4. ``identification`` actuator (flapping drive: equation error; tail servo: output error with
-                  Cramér–Rao bounds) and wing aerodynamics (stepwise regression with PSE),
-                  identified vs true where the truth is known (SPEC §6);
+                  Cramér–Rao bounds), tail polynomial from a simulated wind-tunnel sweep and
+                  the lumped aerodynamic force and moment from the flight (stepwise
+                  regression with PSE), identified vs true where the truth is known (SPEC §6);
 5. ``trim``       the periodic trim of level flight (SPEC §7);
 6. ``linear``     the LTP model along the orbit, Floquet multipliers, the averaged model and
                   its modes;
