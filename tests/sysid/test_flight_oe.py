@@ -33,11 +33,12 @@ def test_simulation_matches_orn_simulate(setup):
     flown with the same commands (a log of commands is interpolated linearly by both)."""
     fm, x0, t, cmds = setup
     log = orn.simulate(fm, 2.0, inputs=cmds, x0=x0, dt=DT, sensors=False)
-    oe = FlightOutputErrorModel(fm, ["tail_poly.Cm.alpha"], ["u", "w", "q", "theta", "qdot"])
-    man = Manoeuvre(t, np.column_stack([cmds[k] for k in fm.input_names]), np.zeros((t.size, 5)),
-                    x0=x0)
+    outs = ["u", "w", "q", "theta", "qdot", "tail_pitch", "alpha"]
+    oe = FlightOutputErrorModel(fm, ["tail_poly.Cm.alpha"], outs)
+    man = Manoeuvre(t, np.column_stack([cmds[k] for k in fm.input_names]),
+                    np.zeros((t.size, len(outs))), x0=x0)
     y = oe.simulate(oe.theta0, man)
-    for j, ch in enumerate(["u", "w", "q", "theta", "qdot"]):
+    for j, ch in enumerate(outs):
         np.testing.assert_allclose(y[:, j], log[ch], rtol=0, atol=1e-10)
     # the parameter really is the one the file gives, and changing it changes the flight
     assert oe.theta0[0] == pytest.approx(-3.32)

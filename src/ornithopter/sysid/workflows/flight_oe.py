@@ -18,7 +18,8 @@ Parameters are named by the vehicle file:
 - ``"<drive>.gain" | ".offset" | ".time_constant"`` (e.g. ``"flap_drive.gain"``);
 - ``"<servo>.natural_frequency" | ".damping_ratio"`` (e.g. ``"tail_pitch_servo.damping_ratio"``).
 
-Outputs are state names (``FlightModel.state_names``), ``phi theta psi`` (3-2-1 Euler
+Outputs are state names (``FlightModel.state_names``), servo joint angles by their log
+channel (``tail_pitch``, ``tail_roll``), ``phi theta psi`` (3-2-1 Euler
 angles [rad]), ``airspeed alpha beta`` (still air) or the auxiliary outputs
 (``ornithopter.sim.flight.AUX_NAMES``: ``udot`` ... ``aero_fx`` ... ``wing_angle``).
 Inputs of a :class:`~ornithopter.sysid.Manoeuvre` are the model's ``input_names`` in order,
@@ -144,7 +145,7 @@ class FlightOutputErrorModel:
             raise ModelError("name at least one output")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ModelError(f"substeps must be a positive integer, got {self.substeps!r}")
-        known = (*self.model.state_names, *_EULER, *_AIR, *AUX_NAMES)
+        known = (*self.model.state_names, *self._joint_channels(), *_EULER, *_AIR, *AUX_NAMES)
         bad = [o for o in self.outputs if o not in known]
         if bad:
             raise ModelError(f"unknown outputs {bad} (states, {_EULER}, {_AIR} or {AUX_NAMES})")
@@ -153,6 +154,12 @@ class FlightOutputErrorModel:
         th = np.array([self._get(self.model.params, s) for s in slots])
         th.setflags(write=False)
         object.__setattr__(self, "theta0", th)
+
+    def _joint_channels(self) -> dict[str, int]:
+        """Log channel of each servo's joint angle (``tail_pitch``...) -> state index."""
+        n0 = self.model.state_names.index("crank_phase") + 1
+        return {self.model.servo_joint_channel(i): n0 + 2 * i
+                for i in range(len(self.model.actuators.servos))}
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -247,11 +254,14 @@ class FlightOutputErrorModel:
 
     def _outputs(self, t, X, u, P) -> np.ndarray:
         names = self.model.state_names
+        joints = self._joint_channels()
         cols = []
         aux = None
         for o in self.outputs:
             if o in names:
                 cols.append(X[:, names.index(o)])
+            elif o in joints:
+                cols.append(X[:, joints[o]])
             elif o in _EULER:
                 from ornithopter.rotations import quat_to_euler
 
