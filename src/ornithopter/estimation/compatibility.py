@@ -225,7 +225,7 @@ def time_skew(t: ArrayLike, x: ArrayLike, y: ArrayLike, *, max_delay: float = 0.
 
     lo, hi = (k0 - 1) * dt, (k0 + 1) * dt
     res = minimize_scalar(lambda s: -ncorr(s), bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-6 * dt})
+                          options={"xatol": 1e-4 * dt})
     return TimeSkew(delay=float(res.x), correlation=float(-res.fun), integer_lag=k0, dt=dt)
 
 
