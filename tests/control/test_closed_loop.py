@@ -196,3 +196,19 @@ def test_bad_inputs(setup):
         design(model, tr, designs["lqr"].plant, "lqr", states=("nope",))
     with pytest.raises(ModelError):
         design(model, tr, designs["lqr"].plant, "pid")
+
+
+def test_measurement_noise_is_seeded(setup):
+    model, tr, _, designs = setup
+    fb = designs["lqr"].feedback
+    sig = np.full(len(fb.states), 0.01)
+    runs = [simulate_closed_loop(model, fb, 2 * tr.period, trim=tr, noise=sig, seed=s)
+            for s in (5, 5, 6)]
+    np.testing.assert_array_equal(runs[0].commands, runs[1].commands)
+    assert not np.allclose(runs[0].commands, runs[2].commands)
+    quiet = simulate_closed_loop(model, fb, 2 * tr.period, trim=tr)
+    np.testing.assert_allclose(quiet.deviation, 0.0, atol=1e-6)  # on the orbit
+    # at the first sample (state still on the orbit) the measurement is pure noise: the
+    # first standard-normal draws of the seed, scaled by sigma
+    expect = 0.01 * np.random.default_rng(5).standard_normal(len(fb.states))
+    np.testing.assert_allclose(runs[0].deviation[0] - quiet.deviation[0], expect, atol=1e-12)
