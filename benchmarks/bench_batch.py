@@ -41,14 +41,17 @@ def _cluster(n_workers: int):
                             host="127.0.0.1", dashboard_address=None, silence_logs=40)
 
 
-def _timed(plan, address: str, tmp: Path) -> float:
+def _timed(plan, address: str, tmp: Path, conc: list | None = None) -> float:
     from ornithopter.batch import run_batch
 
     out = tmp / f"run{time.perf_counter_ns()}"
     res = run_batch(plan, out=out, scheduler=address, resume=False)
     if res.n_failed:
         raise RuntimeError(f"{res.n_failed} items failed: {res.failed['error_message'][0]}")
-    return res.wall_time - res.warm_time
+    elapsed = res.wall_time - res.warm_time
+    if conc is not None:
+        conc.append(float(res.table["wall_time"].sum()) / elapsed)
+    return elapsed
 
 
 def run() -> dict:
@@ -56,14 +59,15 @@ def run() -> dict:
     sizes = (4, 8, 16)
     times: dict[int, float] = {}
     per_item: dict[int, float] = {}
+    conc: dict[int, list] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for workers in (1, 2):
             cluster = _cluster(workers)
             try:
                 _timed(_plan(2, 99), cluster.scheduler_address, tmp)  # warm every worker
-                times[workers] = min(_timed(_plan(n_cmp, 1), cluster.scheduler_address, tmp)
-                                     for _ in range(2))
+                times[workers] = min(_timed(_plan(n_cmp, 1), cluster.scheduler_address, tmp,
+                                            conc[workers]) for _ in range(2))
                 if workers == 2:
                     for n in sizes:
                         per_item[n] = _timed(_plan(n, 2), cluster.scheduler_address, tmp) / n
@@ -76,6 +80,10 @@ def run() -> dict:
         result(f"{n_cmp} flights, 2 workers", times[2], "s", peer="1 worker",
                ratio=times[2] / times[1], target="ratio <= 0.67"),
         result("speed-up 2 workers vs 1", speedup, "x", target=">= 1.5"),
+        result("concurrency (sum of item times / elapsed), 1 worker", max(conc[1]), "x",
+               target="~ 1"),
+        result("concurrency (sum of item times / elapsed), 2 workers", max(conc[2]), "x",
+               target="~ 2 (items really run side by side)"),
     ]
     base = per_item[sizes[0]]
     for n in sizes:
@@ -87,8 +95,9 @@ def run() -> dict:
     return {"name": "batch", "results": results,
             "notes": "Monte Carlo items of 2 s of flight (RK4, dt 1 ms, Dryden turbulence, "
                      "sensors); loopback LocalCluster, 1 thread per worker; warm-up excluded; "
-                     "best of 2 for the 1-vs-2 comparison. The machine is shared with other "
-                     "jobs, which lowers the measured speed-up."}
+                     "best of 2 for the 1-vs-2 comparison. The concurrency shows whether the "
+                     "items run side by side; the speed-up reaches it only when the cores are "
+                     "otherwise idle (compare the load average with the core count)."}
 
 
 if __name__ == "__main__":
