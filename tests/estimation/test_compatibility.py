@@ -239,3 +239,24 @@ def test_scale_factors_on_the_excited_axes(flight):
     assert abs(res.acc_scale[2] - sa[2]) < 3 * res.acc_scale_std[2]
     assert res.gyro_scale_std[1] < 0.01 and res.acc_scale_std[2] < 0.02
     assert np.isnan(res.gyro_scale_std[0]) and res.gyro_scale[0] == 0.0  # not estimated
+
+
+def test_noise_figures_estimated_from_the_data(flight):
+    # without the sensor-noise figures they are estimated from the IMU's fourth
+    # differences; the coloured-residual bounds (Morelli & Klein 1997), reported for
+    # comparison, are narrower than the propagated sensor noise over this short record
+    _veh, log, imu = flight
+    rng = np.random.default_rng(31)
+    bg = rng.normal(0.0, 0.005, 3)
+    spec = dataclasses.replace(imu, gyro=dataclasses.replace(imu.gyro, bias=bg, bias_std=0.0))
+    t, gyro, acc = _imu(log, spec, seed=12)
+    pos, att = _references(log, seed=13)
+    res = reconstruct_flight_path(t, gyro, acc, position=pos, attitude=att,
+                                  lever_arm=imu.location, estimate=("gyro_bias", "acc_bias",
+                                                                    "delay"))
+    np.testing.assert_allclose(res.gyro_noise, imu.gyro.noise, rtol=0.15)
+    np.testing.assert_allclose(res.acc_noise, imu.accel.noise, rtol=0.15)
+    i = [res.names.index(f"gyro_bias_{c}") for c in "xyz"]
+    assert np.all(res.std_error[i] > res.std_error_crb[i])
+    assert np.all(res.std_error_coloured[i] < res.std_error[i])
+    assert np.all(np.abs(res.gyro_bias - bg) < 3 * res.gyro_bias_std)

@@ -205,11 +205,15 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
         spectra = {}
         for c in chans:
             m = np.isfinite(np.asarray(log[c], dtype=float))
-            tc = t[m]
-            fs = 1.0 / float(np.median(np.diff(tc)))
-            # on the channel's own (uniform) rate; gaps were reported by detect_strokes
-            spectra[c] = amplitude_spectrum(np.asarray(log[c], float)[m], fs,
-                                            unit=log.units.get(c, ""))
+            tc, xc = t[m], np.asarray(log[c], float)[m]
+            dt = float(np.median(np.diff(tc)))
+            if np.max(np.abs(np.diff(tc) - dt)) > 1e-3 * dt:
+                # gaps or jitter: the FFT needs a uniform grid
+                grid = tc[0] + dt * np.arange(int(np.floor((tc[-1] - tc[0]) / dt)) + 1)
+                xc = np.interp(grid, tc, xc)
+                say(f"warning: {c} is not uniformly sampled; its spectrum is of the linear "
+                    f"interpolant on a {1.0 / dt:.6g} Hz grid")
+            spectra[c] = amplitude_spectrum(xc, 1.0 / dt, unit=log.units.get(c, ""))
         plot_spectra(spectra, flap_frequency=summary["flap_frequency_hz"],
                      path=out / "spectra.png")
         if est is not None and all(f"q{i}" in log for i in range(4)):

@@ -51,6 +51,7 @@ from ornithopter.errors import (
 
 __all__ = [
     "FlightPathReconstruction",
+    "StrapdownPath",
     "TimeSkew",
     "data_compatibility",
     "lever_arm_correction",
@@ -370,11 +371,18 @@ class FlightPathReconstruction:
     theta : numpy.ndarray
         Estimates (rad, m/s, m, rad/s, m/s², -, s as the names say).
     std_error : numpy.ndarray
-        Reported standard errors: the Cramér–Rao bound plus the propagated sensor noise
-        when the noise figures were given, else the Cramér–Rao bound corrected for
-        coloured residuals (Morelli & Klein 1997).
+        Reported standard errors: the white-measurement-noise Cramér–Rao bound plus the
+        covariance of the sensor white noise propagated through the linearised estimator
+        (``std_error_coloured`` when ``n_monte_carlo=0``).
     std_error_crb : numpy.ndarray
         White-residual Cramér–Rao bounds.
+    std_error_coloured : numpy.ndarray
+        Cramér–Rao bounds corrected for coloured residuals (Morelli & Klein 1997), for
+        comparison: over a short record they underestimate the effect of the integrated
+        sensor noise (by about ten times on the gyro biases of the default flight).
+    gyro_noise, acc_noise : numpy.ndarray, shape (3,)
+        White-noise 1σ per sample used for ``std_error`` [rad/s], [m/s²] (given, or
+        estimated from the fourth differences of the IMU signals).
     cov : numpy.ndarray
         Covariance behind ``std_error``.
     gyro_bias, acc_bias, gyro_scale, acc_scale : numpy.ndarray, shape (3,)
@@ -402,7 +410,10 @@ class FlightPathReconstruction:
     theta: np.ndarray
     std_error: np.ndarray
     std_error_crb: np.ndarray
+    std_error_coloured: np.ndarray
     cov: np.ndarray
+    gyro_noise: np.ndarray
+    acc_noise: np.ndarray
     gyro_bias: np.ndarray
     acc_bias: np.ndarray
     gyro_scale: np.ndarray
@@ -476,6 +487,17 @@ def _toeplitz_apply(r: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y[n - 1: 2 * n - 1]
 
 
+def _noise_level(given: Any, x: np.ndarray, name: str) -> np.ndarray:
+    if given is None:
+        d4 = np.diff(x, n=4, axis=0)
+        mad = np.median(np.abs(d4 - np.median(d4, axis=0)), axis=0)
+        return 1.4826 * mad / math.sqrt(70.0)
+    arr = np.broadcast_to(np.asarray(given, dtype=float), (3,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise EstimationError(f"{name} must be non-negative, got {given!r}")
+    return arr
+
+
 def reconstruct_flight_path(
     t: ArrayLike,
     gyro: ArrayLike,
@@ -491,8 +513,8 @@ def reconstruct_flight_path(
     max_iter: int = 30,
     tol: float = 1e-5,
     max_lag: int | None = None,
-    gyro_noise: float | None = None,
-    acc_noise: float | None = None,
+    gyro_noise: ArrayLike | None = None,
+    acc_noise: ArrayLike | None = None,
     max_delay: float = 0.1,
     n_monte_carlo: int = 200,
     seed: int | np.random.Generator = 0,
@@ -542,17 +564,20 @@ def reconstruct_flight_path(
     max_lag : int, optional
         Truncation lag [samples] of the residual autocorrelation for the coloured-residual
         correction (default: 4 √M).
-    gyro_noise, acc_noise : float, optional
+    gyro_noise, acc_noise : float or array_like (3,), optional
         White-noise 1σ per sample of the gyro [rad/s] and accelerometer [m/s²] (e.g. the
-        sensor data sheet or the vehicle's ``[[sensors]]``). When given, the standard
-        errors are the white-measurement-noise Cramér–Rao bound plus the covariance of the
-        integrated sensor noise, propagated through the linearised estimator by
-        ``n_monte_carlo`` seeded draws; otherwise the coloured-residual correction is used.
+        sensor data sheet or the vehicle's ``[[sensors]]``); default: estimated from the
+        data as std(Δ⁴x)/√70 (the fourth difference of white noise has variance 70σ²;
+        robust MAD scale), valid when the signal's own fourth difference is small, i.e.
+        its content lies well below a sixth of the sample rate. The standard errors are
+        the white-measurement-noise Cramér–Rao bound plus the covariance of the integrated
+        sensor noise, propagated through the linearised estimator by ``n_monte_carlo``
+        seeded draws.
     max_delay : float
         Largest IMU time skew admitted [s] when ``"delay"`` is estimated; references
         within it of either end of the IMU record are not used.
     n_monte_carlo : int
-        Draws for the sensor-noise covariance.
+        Draws for the sensor-noise covariance (0: use the coloured-residual correction).
     seed : int or numpy.random.Generator
         Randomness of those draws.
 
@@ -783,14 +808,13 @@ def reconstruct_flight_path(
             row += mlen
     middle = 0.5 * (middle + middle.T)
     cov_coloured = Minv @ middle @ Minv
-    cov_input = None
-    if gyro_noise is not None or acc_noise is not None:
-        # linearised Monte Carlo of the sensor white noise through the estimator:
-        # dtheta = -M^-1 S^T W dv(n) (the noise integrates into coloured, non-stationary
-        # residuals that the autocorrelation correction cannot see over a short record)
+    # linearised Monte Carlo of the sensor white noise through the estimator:
+    # dtheta = -M^-1 S^T W dv(n) (the noise integrates into coloured, non-stationary
+    # residuals that the autocorrelation correction underestimates over a short record)
+    sg_n = _noise_level(gyro_noise, wm, "gyro_noise")
+    sa_n = _noise_level(acc_noise, am, "acc_noise")
+    if n_monte_carlo > 0:
         rng = np.random.default_rng(seed)
-        sg_n = 0.0 if gyro_noise is None else float(gyro_noise)
-        sa_n = 0.0 if acc_noise is None else float(acc_noise)
         base = stack(res)
         gain = Minv @ (S.T * wv)
         draws = np.empty((n_monte_carlo, p))
@@ -798,11 +822,11 @@ def reconstruct_flight_path(
             dv = stack(outputs(theta, sg_n * rng.standard_normal(wm.shape),
                                sa_n * rng.standard_normal(am.shape))) - base
             draws[j] = -gain @ dv
-        cov_input = draws.T @ draws / n_monte_carlo
-        cov = Minv + cov_input
+        cov = Minv + draws.T @ draws / n_monte_carlo
     else:
         cov = cov_coloured
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se_coloured = np.sqrt(np.maximum(np.diag(cov_coloured), 0.0))
     se_crb = np.sqrt(np.maximum(np.diag(Minv), 0.0))
     Q, V, R, wc, fc = simulate(theta)
     Q = Q * np.where(Q[:, :1] < 0, -1.0, 1.0)
@@ -813,7 +837,9 @@ def reconstruct_flight_path(
     has_d = "imu_delay" in idx
     return FlightPathReconstruction(
         t=tt, q=Q, velocity_ned=V, position=R, omega=wc, specific_force=fc,
-        names=tuple(names), theta=theta, std_error=se, std_error_crb=se_crb, cov=cov,
+        names=tuple(names), theta=theta, std_error=se, std_error_crb=se_crb,
+        std_error_coloured=se_coloured, cov=cov,
+        gyro_noise=sg_n, acc_noise=sa_n,
         gyro_bias=group("gyro_bias", theta, 0.0), acc_bias=group("acc_bias", theta, 0.0),
         gyro_scale=group("gyro_scale", theta, 0.0), acc_scale=group("acc_scale", theta, 0.0),
         gyro_bias_std=group("gyro_bias", se, np.nan),
