@@ -189,6 +189,21 @@ def test_resume_runs_only_missing_items(tmp_path, scheduler):
     assert run_batch(plan, out=out, serial=True, resume=False).n_run == len(plan.items)
 
 
+def worker_state_item(params, context, seed):
+    import numba
+
+    return {"numba_threads": numba.get_num_threads(),
+            "warmed": "ornithopter.sysid.oem" in sys.modules, "pid": os.getpid()}
+
+
+def test_workers_are_set_up(tmp_path, scheduler):
+    plan = make_plan(worker_state_item, [{"i": i} for i in range(6)],
+                     warm=("ornithopter.sysid.oem",))
+    t = run_batch(plan, out=tmp_path, scheduler=scheduler).table
+    assert (t["numba_threads"] == 1).all() and t["warmed"].all()
+    assert t["pid"].nunique() == 2  # both workers took items
+
+
 def test_failure_is_isolated_and_recorded(tmp_path, scheduler):
     plan = _mathieu_plan(fn=failing_item)
     res = run_batch(plan, out=tmp_path / "f", scheduler=scheduler)
@@ -376,8 +391,9 @@ def test_identify_folder(tmp_path, scheduler):
     # stepwise finds the same three terms (and the bias)
     sw = run_batch(identify_plan(tmp_path / "logs", pattern="flight*"), out=tmp_path / "sw",
                    serial=True)
-    assert set(sw.table["selected"]) == {"bias,alpha,q,elevator"} or \
-        all(set(s.split(",")) >= {"alpha", "q", "elevator"} for s in sw.table["selected"])
+    assert sw.n_failed == 0 and len(sw.table) == 3
+    for sel in sw.table["selected"]:
+        assert {"alpha", "q", "elevator"} <= set(sel.split(",")), sel
     # a changed file gets a new key: only it runs again
     from ornithopter.data import read_log, write_log
 

@@ -193,6 +193,13 @@ def item_seed(master_seed: int, index: int) -> tuple[int, tuple[int, ...]]:
     Equal to ``SeedSequence(master_seed).spawn(index + 1)[index]`` (NumPy's spawning: the
     child keeps the entropy and appends its position to the spawn key), so an item's random
     streams do not depend on how many items there are or where they run.
+
+    Parameters
+    ----------
+    master_seed : int
+        Seed of the batch.
+    index : int
+        Position of the item in the plan.
     """
     return int(master_seed), (int(index),)
 
@@ -483,6 +490,11 @@ def read_results(out: str | os.PathLike[str]):
     ------
     ModelError
         When the folder holds no results table.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The batch's output folder.
     """
     import pandas as pd
 
@@ -657,7 +669,8 @@ def run_batch(plan: BatchPlan, *, out: str | os.PathLike[str], scheduler: str | 
 
                 n_workers = len(client.scheduler_info().get("workers", {})) or n_workers
                 warm_time = time.perf_counter() - t0
-                ctx = client.scatter(dict(plan.context), broadcast=True)
+                # (a list: scattering a dict would scatter each of its values)
+                ctx = client.scatter([dict(plan.context)], broadcast=True, hash=False)[0]
                 futures = {}
                 for it in todo:
                     fut = client.submit(_execute, plan.function, it.index, it.key,
