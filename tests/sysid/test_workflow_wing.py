@@ -28,12 +28,12 @@ def _elevator(t):
 def _fly(model, duration=3.0, pitch=0.1):
     x0 = model.initial_state(airspeed=5.0, pitch=pitch, throttle=0.8)
     return orn.simulate(model, duration, inputs={"elevator": _elevator},
-                        controls={"throttle": 0.8, "elevator": 0.0}, x0=x0, dt=1e-3,
+                        controls={"throttle": 0.8, "elevator": 0.0}, x0=x0, dt=5e-3,
                         sensors=False)
 
 
-def _with_wing_accel(log, veh, k=5, noise=None, seed=0):
-    """200 Hz log with the exact crank wing acceleration (pure sinusoid at the logged
+def _with_wing_accel(log, veh, k=1, noise=None, seed=0):
+    """The 200 Hz log with the exact crank wing acceleration (pure sinusoid at the logged
     frequency, steady throttle: theta_dd = -A (2 pi f)^2 cos(2 pi s)) and optionally
     noisy accelerations (as from accelerometers and differentiated gyros)."""
     ch = {c: log[c][::k] for c in log.channels}
