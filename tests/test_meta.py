@@ -26,7 +26,7 @@ PUBLIC = ("ornithopter", "ornithopter.vehicle", "ornithopter.multibody", "ornith
           "ornithopter.sim", "ornithopter.data", "ornithopter.estimation", "ornithopter.sysid",
           "ornithopter.linear", "ornithopter.control", "ornithopter.report",
           "ornithopter.rotations", "ornithopter.pipeline", "ornithopter.report.html",
-          "ornithopter.report.figures")
+          "ornithopter.report.figures", "ornithopter.batch", "ornithopter.sysid.workflows")
 
 #: the numerical core (everything except report/ and cli/)
 CORE = ("ornithopter", "ornithopter.errors", "ornithopter.rotations", "ornithopter.vehicle",

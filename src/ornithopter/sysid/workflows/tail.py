@@ -31,6 +31,15 @@ def monomial_candidates(variables: Mapping[str, np.ndarray], *, max_order: Mappi
 
     Names follow the regression-surface syntax (``"alpha^2*V"``), variables in the order
     given. The constant is not included (stepwise adds the bias).
+
+    Parameters
+    ----------
+    variables : mapping of str to ndarray (N,)
+        Explanatory variables.
+    max_order : mapping of str to int
+        Largest power of each variable.
+    total_order : int
+        Largest total degree.
     """
     names = list(variables)
     cols = [np.asarray(variables[k], dtype=float) for k in names]

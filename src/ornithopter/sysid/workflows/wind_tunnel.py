@@ -97,7 +97,17 @@ class WindTunnelData:
 
 def sweep_grid(alpha: Sequence[float], beta: Sequence[float],
                speed: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Full-factorial grid of (alpha [rad], beta [rad], V [m/s]), flattened (N,) each."""
+    """Full-factorial grid of (alpha [rad], beta [rad], V [m/s]), flattened (N,) each.
+
+    Parameters
+    ----------
+    alpha : sequence of float
+        Angles of attack [rad].
+    beta : sequence of float
+        Sideslip angles [rad].
+    speed : sequence of float
+        Airspeeds [m/s].
+    """
     a, b, v = (np.asarray(x, dtype=float).ravel() for x in (alpha, beta, speed))
     if min(a.size, b.size, v.size) == 0:
         raise IdentificationError("alpha, beta and speed need at least one value each")
