@@ -447,3 +447,20 @@ def test_sweep_item_trims_at_the_frequency_and_excludes_neutral_multipliers(tmp_
         assert row["stable"] == (row["spectral_radius"] < 1.0)
     # moving the CoM forward changes the dynamics (a different orbit and multipliers)
     assert t["spectral_radius"].iloc[0] != t["spectral_radius"].iloc[1]
+
+
+def test_montecarlo_from_the_nominal_trim(tmp_path):
+    from ornithopter.linear.trim import trim
+    from ornithopter.sim.flight import FlightModel
+
+    tr = trim(FlightModel(), airspeed=8.0)
+    # no dispersion, still air: the flight stays on the periodic orbit (airspeed, climb)
+    plan = montecarlo_plan(2, duration=0.5, airspeed=8.0, trimmed=True, sensors=False,
+                           dispersions=[Dispersion("bodies.fuselage.mass", "normal", 0.0)])
+    assert np.allclose(plan.context["x0"], tr.state0)
+    assert plan.context["controls"] == pytest.approx(dict(tr.controls))
+    t = run_batch(plan, out=tmp_path, serial=True).table
+    assert (t["status"] == "ok").all()
+    assert np.allclose(t["airspeed_mean"], 8.0, atol=0.05)
+    assert np.all(np.abs(t["altitude_change"]) < 0.05)
+    assert np.all(np.abs(t["pitch_final"] - t["pitch_mean"]) < 0.3)

@@ -238,7 +238,7 @@ def montecarlo_plan(n: int, *, vehicle: Any = None, dispersions: Sequence[Disper
                     duration: float = 2.0, dt: float = 1e-3, airspeed: float = 8.0,
                     pitch: float = 0.0, controls: Mapping[str, float] | None = None,
                     turbulence: float = 0.0, gust: float = 0.0, gust_start: float = 0.5,
-                    gust_length: float = 2.0, sensors: bool = True,
+                    gust_length: float = 2.0, sensors: bool = True, trimmed: bool = False,
                     seed: int = 0) -> BatchPlan:
     """Plan a Monte Carlo campaign of open-loop flights of a dispersed vehicle.
 
@@ -267,6 +267,11 @@ def montecarlo_plan(n: int, *, vehicle: Any = None, dispersions: Sequence[Disper
         Start time [s] and gradient distance [m] of the gust.
     sensors : bool
         Simulate the sensors (noise seeded per item) and report their statistics.
+    trimmed : bool
+        Start every flight on the periodic trim of the *nominal* vehicle at ``airspeed``
+        (:func:`ornithopter.trim`, computed once here): its phase-0 state and controls
+        (``controls`` given override them); ``pitch`` is then ignored. The dispersions are
+        then perturbations of trimmed flight.
     seed : int
         Master seed.
 
@@ -291,6 +296,14 @@ def montecarlo_plan(n: int, *, vehicle: Any = None, dispersions: Sequence[Disper
         raise ModelError("a vehicle number is dispersed twice")
     doc = _vehicle_document(vehicle)
     nominal = {d.path: _get_number(doc, d.path) for d in disp}
+    x_start = None
+    ctrl = dict(controls) if controls else None
+    if trimmed:
+        from ornithopter.linear.trim import trim
+
+        tr = trim(_build_model(doc, "<nominal>"), airspeed=float(airspeed))
+        x_start = [float(v) for v in tr.state0]
+        ctrl = {**{k: float(v) for k, v in tr.controls.items()}, **(ctrl or {})}
     params = []
     for i in range(int(n)):
         s = item_seed(int(seed), i)
@@ -300,7 +313,7 @@ def montecarlo_plan(n: int, *, vehicle: Any = None, dispersions: Sequence[Disper
     context = {
         "vehicle": doc, "duration": float(duration), "dt": float(dt),
         "airspeed": float(airspeed), "pitch": float(pitch),
-        "controls": dict(controls) if controls else None, "turbulence": float(turbulence),
+        "controls": ctrl, "x0": x_start, "turbulence": float(turbulence),
         "gust": float(gust), "gust_start": float(gust_start),
         "gust_length": float(gust_length), "sensors": bool(sensors),
         "nominal": nominal,
@@ -343,7 +356,10 @@ def montecarlo_item(params: Mapping[str, Any], context: Mapping[str, Any],
     model = _build_model(doc, "<dispersed>")
     duration, dt = float(context["duration"]), float(context["dt"])
     V = float(context["airspeed"])
-    x0 = model.initial_state(airspeed=V, pitch=float(context["pitch"]))
+    if context.get("x0") is not None:
+        x0 = np.array(context["x0"], dtype=float)
+    else:
+        x0 = model.initial_state(airspeed=V, pitch=float(context["pitch"]))
     wind = None
     t_grid = duration + 2 * dt
     if context["turbulence"] > 0:

@@ -93,6 +93,8 @@ def montecarlo_cmd(
     gust: float = typer.Option(0.0, "--gust", help="Vertical 1-cos gust amplitude [m/s]."),
     vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML file."),
     no_sensors: bool = typer.Option(False, "--no-sensors", help="Do not simulate sensors."),
+    trimmed: bool = typer.Option(False, "--trimmed", help="Start on the nominal vehicle's "
+                                 "periodic trim at --airspeed (state and controls)."),
     scheduler: str | None = _SCHED, workers: int | None = _WORKERS, seed: int = _SEED,
     serial: bool = _SERIAL, no_resume: bool = _NO_RESUME,
 ) -> None:
@@ -100,7 +102,7 @@ def montecarlo_cmd(
 
     Examples:
 
-      ornithopter batch montecarlo 200 --out mc -d bodies.fuselage.mass=normal:5%
+      ornithopter batch montecarlo 200 --out mc -d bodies.fuselage.mass=normal:5% --trimmed
 
       ornithopter batch montecarlo 50 --out mc2 -d bodies.fuselage.com[0]=uniform:0.01 --gust 1
 
@@ -111,7 +113,8 @@ def montecarlo_cmd(
     plan = montecarlo_plan(n, vehicle=vehicle, dispersions=[Dispersion.parse(d)
                                                             for d in disperse],
                            duration=duration, dt=dt, airspeed=airspeed,
-                           turbulence=turbulence, gust=gust, sensors=not no_sensors, seed=seed)
+                           turbulence=turbulence, gust=gust, sensors=not no_sensors,
+                           trimmed=trimmed, seed=seed)
     _run(plan, out=out, scheduler=scheduler, workers=workers, serial=serial,
          resume=not no_resume)
 
