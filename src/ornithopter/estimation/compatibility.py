@@ -854,6 +854,7 @@ def reconstruct_flight_path(
 
 def data_compatibility(log: Any, *, lever_arm: ArrayLike | None = None, vehicle: Any = None,
                        references: Sequence[str] = ("position", "attitude"),
+                       reference_rate: float | None = 100.0,
                        **options: Any) -> FlightPathReconstruction:
     """:func:`reconstruct_flight_path` on a FlightLog.
 
@@ -870,6 +871,10 @@ def data_compatibility(log: Any, *, lever_arm: ArrayLike | None = None, vehicle:
     vehicle : Vehicle, optional
     references : sequence of str
         Reference outputs to use (those missing from the log raise).
+    reference_rate : float or None
+        The references are decimated to at most this rate [Hz] (every k-th finite sample;
+        a simulated log holds its true states at the integration rate, far denser than
+        the information they add). None keeps every sample.
     **options
         Passed to :func:`reconstruct_flight_path` (``estimate=``, ``max_iter=``, ...).
 
@@ -901,5 +906,11 @@ def data_compatibility(log: Any, *, lever_arm: ArrayLike | None = None, vehicle:
         if r not in chan:
             raise EstimationError(f"unknown reference {r!r} (known: {', '.join(chan)})")
         vals = cols(chan[r])
-        kw[r] = (t, vals if vals.shape[1] > 1 else vals[:, 0])
+        fin = np.flatnonzero(np.all(np.isfinite(vals), axis=1))
+        if reference_rate is not None and fin.size > 1:
+            if not (np.isfinite(reference_rate) and reference_rate > 0):
+                raise EstimationError(f"reference_rate must be positive, got {reference_rate!r}")
+            step = max(1, int(np.rint(1.0 / (reference_rate * np.median(np.diff(t[fin]))))))
+            fin = fin[::step]
+        kw[r] = (t[fin], vals[fin] if vals.shape[1] > 1 else vals[fin, 0])
     return reconstruct_flight_path(t, gyro, acc, lever_arm=lever_arm, **kw, **options)
