@@ -156,7 +156,7 @@ def _workspace(nb: int):
             np.empty((nb, 3, 3)), np.empty(nv))
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_OPTS)
 def _evaluate(t, x, u, P, W, xdot, aux):
     """Shared body of the RHS and the output function (fills xdot and aux).
 
