@@ -593,3 +593,9 @@ def warm() -> None:
     U = np.tile(u, (3, 1))
     X, _ = rk4_k(x, 0.0, 1e-3, 1, U, model.params)
     outputs_k(np.zeros(2), X, U[:2], model.params)
+    # the same with a wind table (gusts, turbulence) and through simulate()'s chunked path
+    from ornithopter.aero.wind import constant_wind
+    from ornithopter.sim.simulation import simulate
+
+    simulate(model, 0.002, x0=x, wind=constant_wind([1.0, 0.0, 0.0]), sensors=False,
+             progress=lambda f: None)

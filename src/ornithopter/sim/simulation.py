@@ -188,7 +188,9 @@ def _rk4_chunked(x0, t, dt, n_steps, U, P, progress):
     k = 0
     while k < n_steps:
         m = min(chunk, n_steps - k)
-        Xc, ok = rk4_k(X[k], float(t[k]), float(dt), m, U[2 * k: 2 * (k + m) + 1], P)
+        # contiguous copies: one compiled signature for every call (warmed in make warm)
+        Xc, ok = rk4_k(np.ascontiguousarray(X[k]), float(t[k]), float(dt), m,
+                       np.ascontiguousarray(U[2 * k: 2 * (k + m) + 1]), P)
         if not ok:
             bad = int(np.argmax(~np.all(np.isfinite(Xc), axis=1)))
             raise ModelError(f"the simulation diverged (non-finite state) at "
