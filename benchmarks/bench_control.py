@@ -29,7 +29,7 @@ def _best(fn, repeat=3):
 def run() -> dict:
     import ornithopter as orn
     from ornithopter.control.design import design
-    from ornithopter.linear.linearize import linearize
+    from ornithopter.linear.linearization import linearize
     from ornithopter.sim.closed_loop import simulate_closed_loop
 
     model = orn.FlightModel()

@@ -30,8 +30,8 @@ def run() -> dict:
     from scipy.integrate import solve_ivp
 
     import ornithopter as orn
-    from ornithopter.linear.linearize import linearize, neutral_directions
-    from ornithopter.linear.trim import averaged_trim
+    from ornithopter.linear.linearization import linearize, neutral_directions
+    from ornithopter.linear.periodic_trim import averaged_trim
 
     model = orn.FlightModel()
     orn.trim(model, n_steps=32, max_iter=2, tol=1e9)  # load the compiled kernels once

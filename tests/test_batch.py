@@ -422,7 +422,7 @@ def test_identify_bad_input(tmp_path):
 
 # ---------------------------------------------------------------------- stability sweep
 def test_sweep_item_trims_at_the_frequency_and_excludes_neutral_multipliers(tmp_path):
-    pytest.importorskip("ornithopter.linear.linearize")
+    pytest.importorskip("ornithopter.linear.linearization")
     from ornithopter.batch import sweep_plan
 
     plan = sweep_plan(airspeeds=[8.0], frequencies=[3.8], com_shifts=[0.0, 0.01],
@@ -450,7 +450,7 @@ def test_sweep_item_trims_at_the_frequency_and_excludes_neutral_multipliers(tmp_
 
 
 def test_montecarlo_from_the_nominal_trim(tmp_path):
-    from ornithopter.linear.trim import trim
+    from ornithopter.linear.periodic_trim import trim
     from ornithopter.sim.flight import FlightModel
 
     tr = trim(FlightModel(), airspeed=8.0)

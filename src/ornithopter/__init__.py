@@ -30,8 +30,8 @@ _EXPORTS: dict[str, str] = {
     "write_log": "ornithopter.data",
     "FlightModel": "ornithopter.sim",
     "simulate": "ornithopter.sim",
-    "trim": "ornithopter.linear.trim",
-    "linearize": "ornithopter.linear.linearize",
+    "trim": "ornithopter.linear.periodic_trim",
+    "linearize": "ornithopter.linear.linearization",
     "floquet": "ornithopter.linear",
     "simulate_closed_loop": "ornithopter.sim.closed_loop",
 }

@@ -18,8 +18,8 @@ _WARMERS: tuple[str, ...] = (
     "ornithopter.sysid.oem",
     "ornithopter.estimation",
     "ornithopter.estimation.compatibility",
-    "ornithopter.linear.trim",
-    "ornithopter.linear.linearize",
+    "ornithopter.linear.periodic_trim",
+    "ornithopter.linear.linearization",
 )
 
 

@@ -706,9 +706,9 @@ def _stage_linear(ctx: dict) -> LinearStage:
     import ornithopter.linear as lin
 
     try:
-        from ornithopter.linear.linearize import linearize
+        from ornithopter.linear.linearization import linearize
     except ModuleNotFoundError as exc:
-        raise _Skip("ornithopter.linear.linearize is not available yet") from exc
+        raise _Skip("ornithopter.linear.linearization is not available yet") from exc
     tr = ctx["trim"]
     ltp = linearize(ctx["model"], tr)
     fl = lin.floquet(ltp, n_steps=4 * ltp.n_t)
@@ -766,7 +766,7 @@ def _stage_control(ctx: dict) -> ControlStage:
 
 
 def _error_state(x: np.ndarray, xbar: np.ndarray) -> np.ndarray:
-    """Reduced error δx with x = retract(xbar, δx) (ornithopter.linear.linearize)."""
+    """Reduced error δx with x = retract(xbar, δx) (ornithopter.linear.linearization)."""
     from ornithopter.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
 
     dx = np.empty(x.size - 1)
@@ -826,7 +826,7 @@ def _fly_closed_loop(model: Any, tr: Any, x0: np.ndarray, gains: np.ndarray | No
 
 
 def _stage_closed_loop(ctx: dict) -> ClosedLoopStage:
-    from ornithopter.linear.linearize import retract
+    from ornithopter.linear.linearization import retract
     from ornithopter.rotations import quat_to_euler
 
     model, tr = ctx["model"], ctx["trim"]

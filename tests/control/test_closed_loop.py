@@ -33,8 +33,8 @@ N_STEPS = 100
 
 @pytest.fixture(scope="module")
 def setup():
-    from ornithopter.linear.linearize import linearize
-    from ornithopter.linear.trim import trim
+    from ornithopter.linear.linearization import linearize
+    from ornithopter.linear.periodic_trim import trim
 
     model = orn.FlightModel()
     tr = trim(model, n_steps=N_STEPS)

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import ornithopter as orn
-from ornithopter.linear.linearize import (
+from ornithopter.linear.linearization import (
     OUTPUT_NAMES,
     linearize,
     neutral_directions,
     reduced_state_names,
     retract,
 )
-from ornithopter.linear.trim import _ideal_imu
+from ornithopter.linear.periodic_trim import _ideal_imu
 from ornithopter.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
 from ornithopter.sim.flight import rk4_k
 

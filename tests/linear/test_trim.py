@@ -9,7 +9,7 @@ import pytest
 
 import ornithopter as orn
 from ornithopter.errors import ModelError, TrimError
-from ornithopter.linear.trim import (
+from ornithopter.linear.periodic_trim import (
     DEFAULT_AIRSPEED,
     AveragedTrim,
     PeriodicTrim,

@@ -299,7 +299,7 @@ def montecarlo_plan(n: int, *, vehicle: Any = None, dispersions: Sequence[Disper
     x_start = None
     ctrl = dict(controls) if controls else None
     if trimmed:
-        from ornithopter.linear.trim import trim
+        from ornithopter.linear.periodic_trim import trim
 
         tr = trim(_build_model(doc, "<nominal>"), airspeed=float(airspeed))
         x_start = [float(v) for v in tr.state0]
@@ -486,8 +486,8 @@ def sweep_plan(*, airspeeds: Any, frequencies: Any = None, com_shifts: Any = 0.0
                "frequency_tol": float(frequency_tol), "max_trims": int(max_trims),
                "neutral_tol": float(neutral_tol)}
     return make_plan(sweep_item, params, context=context, seed=int(seed), kind="sweep",
-                     warm=("ornithopter.sim", "ornithopter.linear.trim",
-                           "ornithopter.linear.linearize"))
+                     warm=("ornithopter.sim", "ornithopter.linear.periodic_trim",
+                           "ornithopter.linear.linearization"))
 
 
 def _shift_com(doc: Mapping[str, Any], shift: float) -> dict[str, Any]:
@@ -506,7 +506,7 @@ def _shift_com(doc: Mapping[str, Any], shift: float) -> dict[str, Any]:
 def _trim_at_frequency(model: Any, airspeed: float, frequency: float | None, *,
                        n_steps: int, altitude: float, tol: float, max_trims: int):
     """Periodic trim at (airspeed, frequency): secant iteration on the climb angle."""
-    from ornithopter.linear.trim import trim
+    from ornithopter.linear.periodic_trim import trim
 
     tr = trim(model, airspeed=airspeed, n_steps=n_steps, altitude=altitude)
     if frequency is None:
@@ -554,7 +554,7 @@ def sweep_item(params: Mapping[str, Any], context: Mapping[str, Any],
     """
     from ornithopter.aero.atmosphere import isa_density_k
     from ornithopter.linear.floquet_analysis import floquet
-    from ornithopter.linear.linearize import linearize, neutral_directions
+    from ornithopter.linear.linearization import linearize, neutral_directions
     from ornithopter.sim.flight import FlightModel
     from ornithopter.vehicle.loader import vehicle_from_dict
 

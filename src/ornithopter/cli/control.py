@@ -70,8 +70,8 @@ def register(app: typer.Typer) -> None:
         )
         from ornithopter.control.design import design as make_design
         from ornithopter.data.io._raw import atomic_write
-        from ornithopter.linear.linearize import linearize
-        from ornithopter.linear.trim import trim as run_trim
+        from ornithopter.linear.linearization import linearize
+        from ornithopter.linear.periodic_trim import trim as run_trim
         from ornithopter.report.control_plots import (
             plot_closed_loop_responses,
             plot_multipliers_comparison,

@@ -36,9 +36,9 @@ def register(app: typer.Typer) -> None:
         from rich.table import Table
 
         from ornithopter.linear import floquet
-        from ornithopter.linear.linearize import linearize as run_linearize
-        from ornithopter.linear.linearize import neutral_directions
-        from ornithopter.linear.trim import trim as run_trim
+        from ornithopter.linear.linearization import linearize as run_linearize
+        from ornithopter.linear.linearization import neutral_directions
+        from ornithopter.linear.periodic_trim import trim as run_trim
         from ornithopter.sim import FlightModel
         from ornithopter.vehicle import load_vehicle
 

@@ -63,7 +63,7 @@ def register(app: typer.Typer) -> None:
         """
         from ornithopter.data import write_log
         from ornithopter.errors import ModelError
-        from ornithopter.linear.trim import trim as run_trim
+        from ornithopter.linear.periodic_trim import trim as run_trim
         from ornithopter.sim import FlightModel
         from ornithopter.vehicle import load_vehicle
 

@@ -2,8 +2,8 @@
 harmonic-balance models, modes, controllability and observability (SPEC §7).
 
 Names are imported lazily. ``trim`` and ``linearize`` (periodic trim and LTP linearization of
-the nonlinear flight model) live in ``ornithopter.linear.trim`` and
-``ornithopter.linear.linearize``; everything else here works on matrices and on callables
+the nonlinear flight model) live in ``ornithopter.linear.periodic_trim`` and
+``ornithopter.linear.linearization``; everything else here works on matrices and on callables
 ``A(t)``, ``B(t)`` and does not need the flight model.
 
 Examples
@@ -24,8 +24,8 @@ from typing import Any
 _EXPORTS: dict[str, str] = {
     "LTPModel": "ornithopter.linear.ltp",
     "LinearModel": "ornithopter.linear.ltp",
-    "Mode": "ornithopter.linear.modes",
-    "modes": "ornithopter.linear.modes",
+    "Mode": "ornithopter.linear.modal",
+    "modes": "ornithopter.linear.modal",
     "FloquetResult": "ornithopter.linear.floquet_analysis",
     "FloquetLyapunov": "ornithopter.linear.floquet_analysis",
     "NeutralMultiplier": "ornithopter.linear.floquet_analysis",
@@ -42,16 +42,16 @@ _EXPORTS: dict[str, str] = {
     "harmonic_state_space": "ornithopter.linear.harmonic",
     "PeriodicDiscreteSystem": "ornithopter.linear.lifting",
     "discretize": "ornithopter.linear.lifting",
-    "RankResult": "ornithopter.linear.controllability",
-    "controllability": "ornithopter.linear.controllability",
-    "observability": "ornithopter.linear.controllability",
-    "gramian": "ornithopter.linear.controllability",
-    "periodic_controllability": "ornithopter.linear.controllability",
-    "periodic_observability": "ornithopter.linear.controllability",
+    "RankResult": "ornithopter.linear.controllability_observability",
+    "controllability": "ornithopter.linear.controllability_observability",
+    "observability": "ornithopter.linear.controllability_observability",
+    "gramian": "ornithopter.linear.controllability_observability",
+    "periodic_controllability": "ornithopter.linear.controllability_observability",
+    "periodic_observability": "ornithopter.linear.controllability_observability",
     # built with the flight model (other modules of this package)
-    "trim": "ornithopter.linear.trim",
-    "PeriodicTrim": "ornithopter.linear.trim",
-    "linearize": "ornithopter.linear.linearize",
+    "trim": "ornithopter.linear.periodic_trim",
+    "PeriodicTrim": "ornithopter.linear.periodic_trim",
+    "linearize": "ornithopter.linear.linearization",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -60,8 +60,8 @@ __all__ = sorted(_EXPORTS)
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        # importing a submodule named like the function (trim.py defines trim) binds the
-        # module object to this package; rebind the public name to the function.
+        # cache the function on the package (the defining modules are not named like
+        # the functions, so importing them never rebinds these names to modules)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'ornithopter.linear' has no attribute {name!r}")

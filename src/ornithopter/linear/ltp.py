@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from ornithopter.errors import ModelError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ornithopter.linear.modes import Mode
+    from ornithopter.linear.modal import Mode
 
 __all__ = ["LTPModel", "LinearModel"]
 
@@ -157,8 +157,8 @@ class LinearModel:
 
     def modes(self, *, tol: float = 1e-9) -> tuple[Mode, ...]:
         """The modes (one per real eigenvalue or complex pair), named when the state names
-        allow; see :func:`ornithopter.linear.modes.modes`."""
-        from ornithopter.linear.modes import modes
+        allow; see :func:`ornithopter.linear.modal.modes`."""
+        from ornithopter.linear.modal import modes
 
         return modes(self, tol=tol)
 

@@ -8,7 +8,7 @@ The loop (Franklin, Powell & Workman, *Digital Control of Dynamic Systems*, 3rd 
    controller reads the state and the stroke phase s_k (the vehicle's crank phase, what a
    wing-angle sensor gives) and forms the deviation δx_k = x_k ⊟ x̄(s_k) from the orbit
    point at the *same stroke phase* (reduced coordinates: the attitude error is the
-   body-axis rotation vector of q̄⁻¹ ⊗ q, as in :mod:`ornithopter.linear.linearize`);
+   body-axis rotation vector of q̄⁻¹ ⊗ q, as in :mod:`ornithopter.linear.linearization`);
    optionally white measurement noise is added;
 2. optionally the deviation is stroke-filtered: the moving average of the last W samples
    (one stroke when W = K), which removes the stroke-periodic ripple from the feedback

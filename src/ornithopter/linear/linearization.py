@@ -39,7 +39,7 @@ from numba import njit
 
 from ornithopter.errors import ModelError
 from ornithopter.linear.ltp import LTPModel
-from ornithopter.linear.trim import PeriodicTrim
+from ornithopter.linear.periodic_trim import PeriodicTrim
 from ornithopter.rotations import quat_from_rotvec, quat_multiply, quat_to_dcm
 from ornithopter.sim.flight import FlightModel, flight_rhs_k, rk4_k
 
