@@ -126,9 +126,8 @@ class FlightParams(NamedTuple):
 
 
 @njit(cache=True)
-def _dcm_nb(q0, q1, q2, q3):
-    """C_nb of a unit quaternion (DESIGN.md formula)."""
-    C = np.empty((3, 3))
+def _dcm_nb(q0, q1, q2, q3, C):
+    """Fill C (3, 3) with C_nb of a unit quaternion (DESIGN.md formula)."""
     C[0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
     C[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
     C[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
@@ -138,7 +137,6 @@ def _dcm_nb(q0, q1, q2, q3):
     C[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
     C[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
     C[2, 2] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
-    return C
 
 
 _OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
@@ -153,7 +151,7 @@ def _workspace(nb: int):
             np.empty((nb, 3, 3)), np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)),
             np.empty(nv), np.empty(6), np.empty(nv), np.empty(nv), np.empty(nj),
             np.empty(nj), np.empty(nv), np.empty((nb, 6)), np.zeros((nb, 3)),
-            np.empty((nb, 3, 3)), np.empty(nv))
+            np.empty((3, 3)), np.empty(nv))
 
 
 @njit(**_OPTS)
@@ -167,7 +165,7 @@ def _evaluate(t, x, u, P, W, xdot, aux):
     :mod:`ornithopter.multibody.kernels` (Featherstone 2008, ch. 5-6, 9), called with the
     workspace ``W`` so the evaluation allocates nothing but the aerodynamic wrench table.
     """
-    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, _R, ext = W
+    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext = W
     tree = P.tree
     nb = tree.mass.shape[0]
     nj = nb - 1
@@ -211,7 +209,7 @@ def _evaluate(t, x, u, P, W, xdot, aux):
     # wind in each body's axes (skipped in still air)
     wind = wind_at_k(P.wind_t0, P.wind_dt, P.wind, t)
     still = wind[0] == 0.0 and wind[1] == 0.0 and wind[2] == 0.0
-    C = _dcm_nb(q0, q1, q2, q3)
+    _dcm_nb(q0, q1, q2, q3, C)
     if still:
         for i in range(nb):
             wind_b[i, 0] = 0.0
