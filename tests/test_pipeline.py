@@ -56,23 +56,42 @@ def test_attitude_estimate_close_to_truth(result: PipelineResult) -> None:
 def test_identified_actuators_match_the_truth(result: PipelineResult) -> None:
     models = {m.key: m for m in result.value("identification").models}
     drive, servo = models["drive"], models["servo"]
-    veh_drive = orn.FlightModel().actuators.drive
-    np.testing.assert_allclose(drive.truth[:2], [veh_drive.time_constant, veh_drive.gain])
-    # within 5 % and 6 Cramér-Rao bounds of the true values
+    fm = orn.FlightModel()
+    veh_drive = fm.actuators.drive
+    np.testing.assert_allclose(drive.truth, [veh_drive.gain, veh_drive.offset,
+                                             veh_drive.time_constant])
+    elev = next(s for s in fm.actuators.servos if s.input == "elevator")
+    np.testing.assert_allclose(servo.truth, [elev.natural_frequency, elev.damping_ratio])
+    # within 5 % and 6 Cramér-Rao bounds of the true values (4 s of flight)
     for m in (drive, servo):
         for est, se, true in zip(m.estimates, m.std_err, m.truth):
             if true != 0:
                 assert abs(est - true) < 0.05 * abs(true), (m.key, est, true)
             assert abs(est - true) < 6 * se + 1e-3, (m.key, est, se, true)
     assert drive.r2 > 0.9 and servo.r2 > 0.99
+    # the drive's measured output is the stroke-mean frequency: 1 / period of each stroke
+    st = result.value("processing").strokes
+    f_meas = np.sort(drive.measured)
+    assert np.median(f_meas) == pytest.approx(np.median(st.frequency), rel=0.02)
 
 
 def test_wing_regression_predicts_unseen_data(result: PipelineResult) -> None:
     models = {m.key: m for m in result.value("identification").models}
-    z = models["wing_aero_fz"]
-    # measured/predicted are the validation part of the record (not used in the fit)
-    resid = z.measured - z.predicted
-    assert np.sqrt(np.mean(resid**2)) < 0.5 * np.std(z.measured)
+    for key in ("wing_CZ", "wing_Cm"):
+        m = models[key]
+        # measured/predicted are the validation part of the record (not used in the fit)
+        resid = m.measured - m.predicted
+        assert np.sqrt(np.mean(resid**2)) < 0.6 * np.std(m.measured), key
+    # the Z force from the inverse dynamics follows the simulation's own aerodynamic Z force
+    # of the whole vehicle (a second derivation: the strip model's output); the tail's share
+    # of the Z force is small (of the pitching moment it is not, so Cm is not compared)
+    m = models["wing_CZ"]
+    log = result.value("flight").log
+    ref = orn.FlightModel().vehicle.reference
+    i = np.searchsorted(log.t, m.t)
+    qbar = 0.5 * log["rho"][i] * log["airspeed"][i] ** 2
+    total = log["aero_fz"][i] / (qbar * ref["area"])
+    assert np.corrcoef(total, m.measured)[0, 1] > 0.95
 
 
 def test_tail_polynomial_beats_the_balance_noise(result: PipelineResult) -> None:
@@ -128,7 +147,8 @@ def test_a_failing_stage_is_reported_and_the_rest_continue(tmp_path) -> None:
     assert res["processing"].message
     ident = res["identification"]
     assert ident.ok and ident.value.models == ()
-    assert any("flap_freq" in s for s in ident.value.skipped)
+    assert any(s.startswith("flapping drive: the log has no throttle")
+               for s in ident.value.skipped)
 
 
 def test_bad_arguments() -> None:

@@ -8,16 +8,20 @@ Stages (SPEC §1; Grauer & Hubbard 2013, chapters 2-8, in the book's order):
                   the vehicle's sensor models with noise (SPEC §3-4);
 3. ``processing`` stroke detection, phase-averaged (ensemble) waveforms with ±σ bands and
                   attitude from the multiplicative EKF with the stroke-mean reference (SPEC §5);
-4. ``identification`` actuator (flapping drive: equation error; tail servo: output error with
-                  Cramér–Rao bounds), tail polynomial from a simulated wind-tunnel sweep and
-                  the lumped aerodynamic force and moment from the flight (stepwise
-                  regression with PSE), identified vs true where the truth is known (SPEC §6);
+4. ``identification`` with :mod:`ornithopter.sysid.workflows`: the flapping drive (output
+                  error on the stroke timing), the tail pitch servo (equation error, then
+                  output error with Cramér–Rao bounds), the tail polynomial from a simulated
+                  wind-tunnel sweep and the lumped wing coefficients from the flight through
+                  the inverse multibody dynamics (stepwise regression with PSE), identified
+                  vs true where the truth is known (SPEC §6);
 5. ``trim``       the periodic trim of level flight (SPEC §7);
 6. ``linear``     the LTP model along the orbit, Floquet multipliers, the averaged model and
                   its modes;
-7. ``control``    LQR on the averaged model and stroke-synchronous periodic LQR on the lifted
-                  LTP model, with closed-loop multipliers;
-8. ``closed_loop`` nonlinear simulations from a perturbed state, open and closed loop.
+7. ``control``    with :func:`ornithopter.control.design.design`: LQR on the averaged model
+                  and stroke-synchronous periodic LQR on the sampled, delay-augmented LTP
+                  model, with closed-loop multipliers;
+8. ``closed_loop`` nonlinear simulations from a perturbed state, open and closed loop
+                  (:func:`ornithopter.sim.closed_loop.simulate_closed_loop`).
 
 :func:`run_pipeline` runs them in order and returns a :class:`PipelineResult`; a stage that
 fails (or whose inputs are missing because an earlier stage failed) is recorded with its
@@ -240,7 +244,7 @@ class IdentifiedModel:
         Short name ("drive", "servo", "wing_z", ...).
     title : str
     method : str
-        "equation error (lesq)", "output error", "stepwise regression (PSE)".
+        How it was identified ("output error ...", "stepwise regression ...").
     names : tuple of str
         Parameter names.
     units : tuple of str
@@ -335,36 +339,41 @@ class LinearStage:
 
 @dataclass(frozen=True, eq=False)
 class ControlStage:
-    """Controllers designed on the linear models.
+    """Controllers designed on the linear models (:func:`ornithopter.control.design.design`).
 
     Attributes
     ----------
     states : tuple of str
         The controlled (reduced) state names: the neutral directions (position, heading,
-        crank phase) are removed.
-    lqr : LQRResult
-        On the averaged model.
-    periodic : PeriodicLQR
-        Stroke-synchronous periodic LQR on the lifted LTP model.
-    averaged_gain_multipliers : numpy.ndarray
-        Closed-loop Floquet multipliers of the LTP model with the averaged LQR gain.
+        crank phase) are removed; a symmetric trim is controlled longitudinally.
+    inputs : tuple of str
+        The commanded inputs.
+    lqr : FlightDesign
+        Continuous LQR on the averaged model, its gain held over the stroke; its
+        ``multipliers`` are those of the sampled, delayed LTP loop.
+    periodic : FlightDesign
+        Stroke-synchronous periodic LQR on the sampled, delay-augmented LTP model.
     open_loop_radius : float
-        Spectral radius of the open-loop monodromy (reduced states) [-].
+        Spectral radius of the sampled open loop over one stroke (controlled states) [-].
     samples : int
         Controller samples per stroke.
+    delay : float
+        Computation delay of both controllers [s].
     """
 
     states: tuple[str, ...]
+    inputs: tuple[str, ...]
     lqr: Any
     periodic: Any
-    averaged_gain_multipliers: np.ndarray
     open_loop_radius: float
     samples: int
+    delay: float
 
 
 @dataclass(frozen=True, eq=False)
 class ClosedLoopStage:
-    """Nonlinear simulations from a perturbed trim state.
+    """Nonlinear simulations from a perturbed trim state
+    (:func:`ornithopter.sim.closed_loop.simulate_closed_loop`).
 
     Attributes
     ----------
@@ -377,8 +386,10 @@ class ClosedLoopStage:
     perturbation : str
         Description of the initial perturbation.
     final_error : mapping of str to float
-        RMS over the last stroke of each run of the deviation from the orbit, each
-        controlled state divided by its Bryson scale [-] (inf when the run diverged).
+        Of each run, the RMS deviation from the orbit's phase-0 state at the last stroke,
+        each controlled state divided by its Bryson scale [-] (inf when the run diverged).
+    results : mapping of str to ClosedLoopResult
+        The runs themselves (``"open loop"``, ``"averaged LQR"``, ``"periodic LQR"``).
     """
 
     t: np.ndarray
@@ -387,6 +398,7 @@ class ClosedLoopStage:
     periodic_lqr: Mapping[str, np.ndarray]
     perturbation: str
     final_error: Mapping[str, float]
+    results: Mapping[str, Any]
 
 
 # ----------------------------------------------------------------------------- stages
@@ -505,127 +517,126 @@ def _r2(z: np.ndarray, zhat: np.ndarray) -> float:
     return float(1.0 - np.sum((z - zhat) ** 2) / np.sum((z - z.mean()) ** 2))
 
 
-def _identify_drive(log: Any, model: Any, rng: np.random.Generator) -> IdentifiedModel:
-    """Flapping drive df/dt = (offset + gain·throttle − f)/τ by equation error."""
-    from ornithopter.data.signal import smooth_derivative
-    from ornithopter.sysid import lesq
+def _wing_angle_sensor(model: Any, log: Any) -> tuple[str, float]:
+    """The wing-angle channel that times the strokes and its delay at the flapping frequency.
 
-    t = np.asarray(log["t"], dtype=float)
-    # a tachometer channel: the drive frequency with 0.02 Hz white noise (seeded)
-    f = np.asarray(log["flap_freq"], dtype=float) + 0.02 * rng.standard_normal(t.size)
-    th = np.asarray(log["throttle"], dtype=float)
-    step = 5  # 200 Hz
-    t, f, th = t[::step], f[::step], th[::step]
-    dt = float(t[1] - t[0])
-    fdot = smooth_derivative(f, dt, method="savgol", window=0.15, polyorder=3)
-    keep = slice(20, -20)
-    X = np.column_stack([th, f, np.ones_like(f)])[keep]
-    fit = lesq(X, fdot[keep], names=("throttle", "f", "bias"))
-    a, b, c = fit.theta
-    cov = fit.cov_corrected
-    tau = -1.0 / b
-    gain = -a / b
-    offset = -c / b
-    # first-order propagation of the covariance to (tau, gain, offset)
-    J = np.array([[0.0, 1.0 / b**2, 0.0],
-                  [-1.0 / b, a / b**2, 0.0],
-                  [0.0, c / b**2, -1.0 / b]])
-    se = np.sqrt(np.diag(J @ cov @ J.T))
-    drive = model.actuators.drive if model is not None else None
-    truth = None if drive is None else np.array([drive.time_constant, drive.gain,
-                                                 drive.offset])
+    The measured channel (``wing_angle_meas``) lags the wing by the sensor's transport delay
+    plus the phase delay of its Butterworth anti-alias filter at the stroke frequency f,
+    -arg H(j 2 pi f) / (2 pi f) (analog prototype; Oppenheim & Schafer, *Discrete-Time
+    Signal Processing*, 3rd ed., §5.1.1); the true ``wing_angle`` of a simulation has none.
+    """
+    from scipy import signal
+
+    if "wing_angle_meas" in log and np.any(np.isfinite(log["wing_angle_meas"])):
+        spec = next((s.channel for s in model.sensors if hasattr(s, "measure")), None)
+        if spec is None:
+            return "wing_angle_meas", 0.0
+        delay = float(spec.delay)
+        if spec.cutoff > 0:
+            w = 2.0 * np.pi * float(model.vehicle.stroke.frequency)
+            b, a = signal.butter(spec.order, 2.0 * np.pi * spec.cutoff, analog=True)
+            h = signal.freqs(b, a, [w])[1][0]
+            delay += float(-np.angle(h) / w)
+        return "wing_angle_meas", delay
+    return "wing_angle", 0.0
+
+
+def _identify_drive(log: Any, model: Any, truth: bool) -> IdentifiedModel:
+    """Flapping drive by output error on the stroke timing (sysid.workflows.identify_drive)."""
+    from ornithopter.sysid.workflows import identify_drive
+
+    channel, delay = _wing_angle_sensor(model, log)
+    res = identify_drive(log, wing_channel=channel, edge_delay=delay)
+    drive = model.actuators.drive
+    edges = res.stroke_edges
     return IdentifiedModel(
         key="drive", title="Flapping drive: throttle to flapping frequency (first-order lag)",
-        method="equation error (lesq) on the smoothed derivative",
-        names=("tau", "gain", "offset"), units=("s", "Hz", "Hz"),
-        estimates=np.array([tau, gain, offset]), std_err=se, truth=truth, r2=float(fit.r2),
-        t=t[keep], measured=fdot[keep], predicted=X @ fit.theta, output="df/dt [Hz/s]",
-        note="regression df/dt = a·throttle + b·f + c; τ = −1/b, gain = −a/b, offset = −c/b; "
-             "Cramér–Rao bounds corrected for coloured residuals and propagated to first order")
+        method="output error on the stroke timing (maximum likelihood, Gauss–Newton)",
+        names=("gain", "offset", "tau"), units=("Hz", "Hz", "s"), estimates=res.theta,
+        std_err=np.asarray(res.std_err, dtype=float),
+        truth=np.array([drive.gain, drive.offset, drive.time_constant]) if truth else None,
+        r2=float(res.oe.fit.r2[0]), t=0.5 * (edges[:-1] + edges[1:]),
+        measured=res.stroke_frequency, predicted=res.model_frequency,
+        output="stroke-mean flapping frequency [Hz]", x_label="stroke mid-time [s]",
+        note=f"{edges.size - 1} strokes timed on {channel} (its delay "
+             f"{1e3 * delay:.2f} ms at the flapping frequency subtracted); model "
+             "τ df/dt = offset + gain·throttle − f integrated exactly between samples, "
+             f"started from equation error; {res.oe.iterations} iterations, converged: "
+             f"{bool(res.oe.converged)}; Cramér–Rao bounds corrected for coloured residuals")
 
 
-def _identify_servo(log: Any, model: Any, rng: np.random.Generator) -> IdentifiedModel:
-    """Tail pitch servo x'' + 2ζω x' + ω² x = ω² u by output error."""
-    from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, output_error
+def _identify_servo(log: Any, model: Any, rng: np.random.Generator | None
+                    ) -> IdentifiedModel:
+    """Tail pitch servo by equation error then output error (identify_servo)."""
+    from ornithopter.sysid.workflows import identify_servo
 
-    t = np.asarray(log["t"], dtype=float)
-    step = 1  # every sample: the model holds u over each interval (zero-order hold)
-    t = t[::step]
-    u = np.asarray(log["elevator"], dtype=float)[::step]
-    x = np.asarray(log["tail_pitch"], dtype=float)[::step]
-    # a servo potentiometer with 2 mrad white noise (seeded)
-    y = x + 0.002 * rng.standard_normal(t.size)
-    u0 = float(u[0])
-
-    def matrices(theta: np.ndarray):
-        wn, zeta = theta
-        A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
-        B = np.array([[0.0], [wn * wn]])
-        return A, B, np.array([[1.0, 0.0]]), np.zeros((1, 1))
-
-    man = Manoeuvre(t=t - t[0], u=(u - u0)[:, None], y=(y - u0)[:, None],
-                    x0=np.array([x[0] - u0, 0.0]), name="flight test")
-    ssm = LinearStateSpaceModel(matrices, 2, 2, names=("omega_n", "zeta"))
-    # (omega_n, zeta) and (-omega_n, -zeta) give the same model: bound them positive
-    res = output_error(ssm, man, np.array([20.0, 1.0]), names=("omega_n", "zeta"),
-                       bounds=(np.array([1.0, 0.05]), np.array([1000.0, 5.0])))
-    pred = np.asarray(res.outputs[0] if isinstance(res.outputs, (list, tuple))
-                      else res.outputs).reshape(-1) + u0
-    servo = None
-    if model is not None:
-        for s in model.actuators.servos:
-            if s.input == "elevator":
-                servo = s
-    truth = None if servo is None else np.array([servo.natural_frequency, servo.damping_ratio])
+    angle = "tail_pitch"
+    if rng is not None:  # a simulated flight: a servo potentiometer with 2 mrad white noise
+        angle = "tail_pitch_pot"
+        x = np.asarray(log["tail_pitch"], dtype=float)
+        log = log.with_channels({angle: x + 0.002 * rng.standard_normal(x.size)},
+                                units={angle: "rad"})
+    res = identify_servo(log, command="elevator", angle=angle)
+    servo = next((s for s in model.actuators.servos if s.input == "elevator"), None)
+    truth = None if servo is None or rng is None else np.array(
+        [servo.natural_frequency, servo.damping_ratio])
     return IdentifiedModel(
         key="servo", title="Tail pitch servo: command to tail angle (second order)",
-        method="output error (maximum likelihood, Gauss–Newton)",
+        method="output error (maximum likelihood, Gauss–Newton), equation-error start",
         names=("omega_n", "zeta"), units=("rad/s", "-"),
-        estimates=np.asarray(res.theta, dtype=float),
-        std_err=np.asarray(res.std_err_corrected, dtype=float), truth=truth,
-        r2=_r2(y, pred), t=t, measured=y, predicted=pred, output="tail pitch [rad]",
-        note=f"{res.iterations} iterations, converged: {bool(res.converged)}")
+        estimates=np.array([res.natural_frequency, res.damping_ratio]),
+        std_err=np.asarray(res.std_err, dtype=float), truth=truth,
+        r2=float(res.oe.fit.r2[0]), t=res.t, measured=res.angle, predicted=res.model_angle,
+        output="tail pitch [rad]",
+        note=f"equation-error start ωn {res.wn_equation_error:.4g} rad/s, ζ "
+             f"{res.zeta_equation_error:.3g}; {res.oe.iterations} iterations, converged: "
+             f"{bool(res.oe.converged)}" + ("; angle from a simulated potentiometer with "
+                                            "2 mrad white noise" if rng is not None else ""))
 
 
-def _identify_wing(log: Any, channel: str, unit: str) -> IdentifiedModel:
-    """Lumped wing-force regression (SPEC §2 structure) by stepwise regression with PSE."""
-    from ornithopter.sysid import polynomial_candidates, stepwise
+_WING_VARIABLES = ("wing_angle", "wing_rate", "q", "alpha")
+
+
+def _identify_wings(log: Any, model: Any, outputs: tuple[str, ...] = ("CZ", "Cm")
+                    ) -> list[IdentifiedModel]:
+    """Lumped wing coefficients by inverse multibody dynamics and stepwise regression
+    (identify_wing) on the first 70 % of the record, validated on the last 30 %."""
+    from ornithopter.aero.regression import OUTPUTS
+    from ornithopter.sysid.workflows import identify_wing, monomial_candidates, wing_loads
 
     t = np.asarray(log["t"], dtype=float)
-    step = 10
-    sl = slice(200, None, step)  # skip the launch transient
-    t = t[sl]
-    V = np.asarray(log["airspeed"], dtype=float)[sl]
-    qbar = 0.5 * np.asarray(log["rho"], dtype=float)[sl] * V**2 if "rho" in log else V**2
-    z = np.asarray(log[channel], dtype=float)[sl] / qbar  # per unit dynamic pressure [m^2]
-    variables = {"wing_angle": np.asarray(log["wing_angle"], dtype=float)[sl],
-                 "wing_rate": np.asarray(log["wing_rate"], dtype=float)[sl],
-                 "q": np.asarray(log["q"], dtype=float)[sl],
-                 "alpha": np.asarray(log["alpha"], dtype=float)[sl]}
-    n = t.size
-    n_fit = int(0.7 * n)
-    cand = polynomial_candidates({k: v[:n_fit] for k, v in variables.items()}, 2)
-    res = stepwise(cand, z[:n_fit])
-    fit = res.fit
-    # validation on the last 30 % with the selected structure
-    cand_all = polynomial_candidates(variables, 2)
-    cols = [cand_all.names.index(s) for s in res.selected]
-    X = np.column_stack([np.ones(n), *(cand_all.matrix[:, c] for c in cols)])
-    pred = X @ fit.theta
-    r2_val = _r2(z[n_fit:], pred[n_fit:])
-    names = tuple(fit.names)
-    return IdentifiedModel(
-        key=f"wing_{channel}", title=f"Aerodynamic {channel} per unit dynamic pressure",
-        method="stepwise regression (partial F, minimum PSE)",
-        names=names, units=tuple("m^2" if unit == "N" else "m^3" for _ in names),
-        estimates=np.asarray(fit.theta, dtype=float),
-        std_err=np.asarray(fit.std_err_corrected, dtype=float), truth=None,
-        r2=float(fit.r2), t=t[n_fit:], measured=z[n_fit:], predicted=pred[n_fit:],
-        output=f"{channel} / q̄ [{'m^2' if unit == 'N' else 'm^3'}]",
-        note=f"selected {len(res.selected)} of {len(res.candidates)} candidates (polynomials "
-             f"of order 2 in wing angle, wing rate, q, α); PSE {res.pse:.3g}; "
-             f"validation R² on the last 30 % of the record {r2_val:.3f}. The truth is the "
-             "strip model, which has no coefficients to compare.")
+    dt = float(np.median(np.diff(t)))
+    step = max(1, round(0.005 / dt))  # 200 Hz, the IMU rate
+    lg = log.resample(t[(t >= t[0] + 0.2)][::step])  # without the launch transient
+    accel = "log" if all(c in lg for c in ("udot", "vdot", "wdot", "pdot", "qdot", "rdot")) \
+        else "differentiate"
+    n = lg.t.size
+    t_cut = float(lg.t[int(0.7 * n)])
+    fit_log, val_log = lg.slice(None, t_cut), lg.slice(t_cut, None)
+    res = identify_wing(fit_log, model, outputs=outputs, variables=_WING_VARIABLES,
+                        accelerations=accel)
+    val = wing_loads(val_log, model, accelerations=accel)
+    cand = monomial_candidates({v: val.variables[v] for v in _WING_VARIABLES}, max_order={},
+                               total_order=2)
+    models = []
+    for out, r in zip(res.outputs, res.results):
+        fit = r.fit
+        X = np.column_stack([np.ones(val.t.size) if name == "bias" else
+                             cand.matrix[:, cand.names.index(name)] for name in fit.names])
+        z = val.coefficients[:, OUTPUTS.index(out)]
+        pred = X @ np.asarray(fit.theta, dtype=float)
+        models.append(IdentifiedModel(
+            key=f"wing_{out}", title=f"Wing {out} (lumped, from the inverse dynamics)",
+            method="stepwise regression (partial F, minimum PSE)", names=tuple(fit.names),
+            units=tuple("-" for _ in fit.names), estimates=np.asarray(fit.theta, dtype=float),
+            std_err=np.asarray(fit.std_err_corrected, dtype=float), truth=None,
+            r2=float(fit.r2), t=val.t, measured=z, predicted=pred, output=f"{out} [-]",
+            note=f"wing loads = M v̇ + C v + g on the fuselage rows minus the tail model, "
+                 f"at 200 Hz; selected {len(r.selected)} of {len(r.candidates)} candidates "
+                 f"(polynomials of order 2 in wing angle, wing rate, q, α); PSE {r.pse:.3g}; "
+                 f"validation R² on the last 30 % of the record {_r2(z, pred):.3f} (shown). "
+                 "The truth is the strip model, which has no coefficients to compare."))
+    return models
 
 
 def _identify_tail(vehicle: Any, seed: int, coefficient: str) -> IdentifiedModel:
@@ -634,11 +645,9 @@ def _identify_tail(vehicle: Any, seed: int, coefficient: str) -> IdentifiedModel
 
     data = wind_tunnel_sweep(vehicle, seed=seed)
     res = identify_tail(data, outputs=(coefficient,)).results[0]
-    cols = ("CX", "CY", "CZ", "Cl", "Cm", "Cn")
-    j = cols.index(coefficient)
-    z = np.asarray(data.coefficients)[:, j]
+    z = data.coefficient(coefficient)
     pred = z - np.asarray(res.fit.residuals)
-    true = np.asarray(data.true_coefficients)[:, j]
+    true = data.coefficient(coefficient, true=True)
     rms_true = float(np.sqrt(np.mean((pred - true) ** 2)))
     rms_noise = float(np.sqrt(np.mean((z - true) ** 2)))
     return IdentifiedModel(
@@ -655,27 +664,28 @@ def _identify_tail(vehicle: Any, seed: int, coefficient: str) -> IdentifiedModel
 
 
 def _stage_identification(ctx: dict) -> IdentificationStage:
+    from ornithopter.sim import FlightModel
+
     log = ctx["log"]
-    model = ctx.get("model")
-    rng = np.random.default_rng(ctx["seed"] + 1)
+    simulated = "res_flight" in ctx
+    model = ctx.get("model") or FlightModel(ctx["vehicle"])
+    rng = np.random.default_rng(ctx["seed"] + 1) if simulated else None
     models: list[IdentifiedModel] = []
     skipped: list[str] = []
-    jobs: list[tuple[str, tuple[str, ...], Callable[[], IdentifiedModel]]] = [
-        ("flapping drive", ("t", "flap_freq", "throttle"),
-         lambda: _identify_drive(log, model, rng)),
+    wing_angle = "wing_angle_meas" if "wing_angle_meas" in log else "wing_angle"
+    jobs: list[tuple[str, tuple[str, ...], Callable[[], list[IdentifiedModel]]]] = [
+        ("flapping drive", ("t", "throttle", wing_angle),
+         lambda: [_identify_drive(log, model, simulated)]),
         ("tail pitch servo", ("t", "elevator", "tail_pitch"),
-         lambda: _identify_servo(log, model, rng)),
-        ("wing Z force", ("t", "aero_fz", "airspeed", "wing_angle", "wing_rate", "q", "alpha"),
-         lambda: _identify_wing(log, "aero_fz", "N")),
-        ("wing pitching moment", ("t", "aero_my", "airspeed", "wing_angle", "wing_rate", "q",
-                                  "alpha"),
-         lambda: _identify_wing(log, "aero_my", "N m")),
+         lambda: [_identify_servo(log, model, rng)]),
+        ("wing CZ and Cm", ("t", "q0", "u", "q", "airspeed", "alpha", wing_angle),
+         lambda: _identify_wings(log, model)),
     ]
-    if ctx.get("vehicle") is not None and "res_flight" in ctx:
+    if simulated:
         jobs += [("tail Z force (wind tunnel)", (),
-                  lambda: _identify_tail(ctx["vehicle"], ctx["seed"], "CZ")),
+                  lambda: [_identify_tail(ctx["vehicle"], ctx["seed"], "CZ")]),
                  ("tail pitching moment (wind tunnel)", (),
-                  lambda: _identify_tail(ctx["vehicle"], ctx["seed"], "Cm"))]
+                  lambda: [_identify_tail(ctx["vehicle"], ctx["seed"], "Cm")])]
     for i, (what, need, job) in enumerate(jobs):
         missing = [c for c in need if c not in log]
         if missing:
@@ -684,7 +694,7 @@ def _stage_identification(ctx: dict) -> IdentificationStage:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    models.append(job())
+                    models.extend(job())
             except (OrnithopterError, np.linalg.LinAlgError, ValueError) as exc:
                 skipped.append(f"{what}: {type(exc).__name__}: {exc}")
         ctx["sub"]((i + 1) / len(jobs))
@@ -716,155 +726,69 @@ def _stage_linear(ctx: dict) -> LinearStage:
     return LinearStage(ltp=ltp, floquet=fl, averaged=avg, modes=tuple(lin.modes(avg)))
 
 
-_LONGITUDINAL = ("att_y", "u", "w", "q", "flap_freq", "tail_pitch_servo_pos",
-                 "tail_pitch_servo_rate")
-_LATERAL = ("att_x", "v", "p", "r", "tail_roll_servo_pos", "tail_roll_servo_rate")
-#: Bryson's rule: the largest acceptable deviation of each controlled state / input.
-_BRYSON = {"att_x": 0.1, "att_y": 0.1, "u": 1.0, "v": 1.0, "w": 1.0, "p": 1.0, "q": 1.0,
-           "r": 1.0, "flap_freq": 1.0, "tail_pitch_servo_pos": 0.2,
-           "tail_pitch_servo_rate": 5.0, "tail_roll_servo_pos": 0.2,
-           "tail_roll_servo_rate": 5.0, "throttle": 0.2, "elevator": 0.2, "rudder": 0.2}
-
-
-def _controlled(ctx: dict, ltp: Any) -> tuple[list[int], list[int]]:
-    """Controlled states and inputs: the neutral directions (position, heading, crank phase)
-    are dropped; a symmetric trim is controlled longitudinally (throttle, elevator)."""
-    sym = bool(getattr(ctx.get("trim"), "symmetric", False))
-    want = _LONGITUDINAL if sym else (*_LONGITUDINAL, *_LATERAL)
-    keep = [i for i, n in enumerate(ltp.state_names) if n in want]
-    u_keep = [i for i, n in enumerate(ltp.input_names) if not (sym and n == "rudder")]
-    return keep, u_keep
+#: Controller samples per stroke (the avionics rate is this times the flapping frequency).
+_SAMPLES = 20
 
 
 def _stage_control(ctx: dict) -> ControlStage:
-    from ornithopter.control import closed_loop_multipliers, lqr, periodic_lqr
-    from ornithopter.linear import LTPModel, discretize, floquet_multipliers
-
-    lin: LinearStage = ctx["linear"]
-    ltp = lin.ltp
-    keep, u_keep = _controlled(ctx, ltp)
-    names = tuple(ltp.state_names[i] for i in keep)
-    inputs = tuple(ltp.input_names[i] for i in u_keep)
-    A = ltp.A[:, keep][:, :, keep]
-    B = ltp.B[:, keep][:, :, u_keep]
-    red = LTPModel(A, B, ltp.period, state_names=names, input_names=inputs,
-                   independent_variable=ltp.independent_variable)
-    avg = red.averaged()
-    Q = np.array([1.0 / _BRYSON[n] ** 2 for n in names])
-    R = np.array([1.0 / _BRYSON[n] ** 2 for n in inputs])
-    lq = lqr(avg, Q, R)
-    samples = 20
-    plant = discretize(red, n_samples=samples)
-    h = red.period / samples
-    plq = periodic_lqr(plant, Q * h, R * h, method="lifted")
-    n, m = avg.n_states, avg.n_inputs
-    mu_avg = closed_loop_multipliers(plant, np.broadcast_to(lq.K, (samples, m, n)))
-    mu_open = floquet_multipliers(red.A_at, red.period, 400)
-    return ControlStage(states=names, lqr=lq, periodic=plq,
-                        averaged_gain_multipliers=np.asarray(mu_avg),
-                        open_loop_radius=float(np.max(np.abs(mu_open))), samples=samples)
-
-
-def _error_state(x: np.ndarray, xbar: np.ndarray) -> np.ndarray:
-    """Reduced error δx with x = retract(xbar, δx) (ornithopter.linear.linearization)."""
-    from ornithopter.rotations import quat_conjugate, quat_multiply, quat_to_rotvec
-
-    dx = np.empty(x.size - 1)
-    dx[0:3] = x[0:3] - xbar[0:3]
-    dx[3:6] = quat_to_rotvec(quat_multiply(quat_conjugate(xbar[3:7]), x[3:7]))
-    dx[6:] = x[7:] - xbar[7:]
-    return dx
-
-
-def _fly_closed_loop(model: Any, tr: Any, x0: np.ndarray, gains: np.ndarray | None,
-                     keep: list[int], u_keep: list[int], n_strokes: int, samples: int
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Stroke-synchronous sampled feedback u = u_trim − G_k δx on the nonlinear model.
-
-    The reference point on the orbit and the gain index follow the vehicle's own crank
-    phase (what a wing-angle sensor gives); inputs are held between samples (zero-order
-    hold) and clipped to throttle [0, 1] and servo limits.
-    """
-    from ornithopter.sim.flight import rk4_k
-
-    names = model.state_names
-    i_ph = names.index("crank_phase")
-    orbit = np.asarray(tr.states)
-    n_orbit = orbit.shape[0] - 1
-    steps = max(1, tr.n_steps // samples)
-    dt = tr.period / (steps * samples)
-    u_trim = np.asarray(tr.u, dtype=float)
-    lo = np.array([0.0, *(s.position_limits[0] for s in model.actuators.servos)])
-    hi = np.array([1.0, *(s.position_limits[1] for s in model.actuators.servos)])
-    P = model.params
-    n_total = n_strokes * samples
-    T = np.empty(n_total * steps + 1)
-    X = np.full((n_total * steps + 1, x0.size), np.nan)
-    Uh = np.full((n_total * steps + 1, u_trim.size), np.nan)
-    E = np.full((n_total + 1, len(keep)), np.nan)
-    x = np.array(x0, dtype=float)
-    X[0] = x
-    T[:] = dt * np.arange(T.size)
-    for j in range(n_total):
-        s = float(x[i_ph] - x0[i_ph]) % 1.0
-        xbar = orbit[round(s * n_orbit) % n_orbit]
-        dx = _error_state(x, xbar)[keep]
-        E[j] = dx
-        u = u_trim.copy()
-        if gains is not None:
-            G = gains[int(s * samples) % samples] if gains.ndim == 3 else gains
-            u[u_keep] -= G @ dx
-        u = np.clip(u, lo, hi)
-        U = np.tile(u, (2 * steps + 1, 1))
-        Xs, ok = rk4_k(x, T[j * steps], dt, steps, U, P)
-        X[j * steps:(j + 1) * steps + 1] = Xs
-        Uh[j * steps:(j + 1) * steps + 1] = u
-        if not ok or np.max(np.abs(dx)) > 50.0:
-            break
-        x = Xs[-1].copy()
-    return T, X, Uh, E
-
-
-def _stage_closed_loop(ctx: dict) -> ClosedLoopStage:
-    from ornithopter.linear.linearization import retract
-    from ornithopter.rotations import quat_to_euler
+    from ornithopter.control.design import design
 
     model, tr = ctx["model"], ctx["trim"]
     ltp = ctx["linear"].ltp
+    avg = design(model, tr, ltp, "lqr", samples_per_stroke=_SAMPLES)
+    ctx["sub"](0.5)
+    per = design(model, tr, ltp, "periodic", samples_per_stroke=_SAMPLES)
+    return ControlStage(states=avg.feedback.states, inputs=avg.feedback.inputs, lqr=avg,
+                        periodic=per, open_loop_radius=avg.open_loop_radius,
+                        samples=_SAMPLES, delay=float(avg.feedback.delay))
+
+
+def _stage_closed_loop(ctx: dict) -> ClosedLoopStage:
+    from ornithopter.control.design import BRYSON
+    from ornithopter.sim.closed_loop import SampledFeedback, reduced_names, simulate_closed_loop
+
+    model, tr = ctx["model"], ctx["trim"]
     ctl: ControlStage = ctx["control"]
-    keep, u_keep = _controlled(ctx, ltp)
-    red_names = list(ltp.state_names)
-    dx0 = np.zeros(len(red_names))
-    dx0[red_names.index("w")] = 1.0
-    dx0[red_names.index("att_y")] = 0.1
-    x0 = retract(np.asarray(tr.state0), dx0)
+    names = reduced_names(model)
+    dx0 = np.zeros(len(names))
+    dx0[names.index("w")] = 1.0
+    dx0[names.index("att_y")] = 0.1
     n_strokes = 8 if ctx["quick"] else 20
-    runs = {}
-    errors = {}
-    for label, gains in (("open loop", None), ("averaged LQR", np.asarray(ctl.lqr.K)),
-                         ("periodic LQR", np.asarray(ctl.periodic.gains))):
-        T, X, U, E = _fly_closed_loop(model, tr, x0, gains, keep, u_keep, n_strokes,
-                                      ctl.samples)
-        ok = np.all(np.isfinite(X), axis=1)
-        eul = np.full((X.shape[0], 3), np.nan)
-        if ok.any():
-            eul[ok] = quat_to_euler(X[ok, 3:7])
-        Vb = X[:, 7:10]
-        runs[label] = MappingProxyType({
-            "theta": eul[:, 1], "q": X[:, 11], "airspeed": np.linalg.norm(Vb, axis=1),
-            "z": X[:, 2], "throttle": U[:, 0], "elevator": U[:, 1]})
-        scale = np.array([_BRYSON[red_names[i]] for i in keep])
-        last = E[-ctl.samples - 1:-1] / scale
-        errors[label] = float(np.sqrt(np.mean(last**2))) if np.all(np.isfinite(last)) \
+    duration = n_strokes * float(tr.period) + 1e-9
+    fb = ctl.lqr.feedback
+    open_loop = SampledFeedback(np.zeros((len(fb.inputs), len(fb.states))), fb.states,
+                                fb.inputs, fb.samples_per_stroke, delay=fb.delay,
+                                name="open loop")
+    scale = np.array([BRYSON[s] for s in fb.states])
+    results, errors = {}, {}
+    for label, feedback in (("open loop", open_loop), ("averaged LQR", fb),
+                            ("periodic LQR", ctl.periodic.feedback)):
+        r = simulate_closed_loop(model, feedback, duration, trim=tr, dx0=dx0,
+                                 seed=ctx["seed"])
+        e = r.stroke_error(scale)
+        results[label] = r
+        errors[label] = float(e[-1]) if e.size and not r.diverged and np.isfinite(e[-1]) \
             else float("inf")
-        ctx["sub"](len(runs) / 3)
+        ctx["sub"](len(results) / 3)
+    t = max((np.asarray(r.log.t) for r in results.values()), key=len)
+    runs = {}
+    for label, r in results.items():
+        ch = {}
+        for key, name in (("theta", "theta"), ("q", "q"), ("airspeed", "airspeed"), ("z", "z"),
+                          ("throttle", "throttle"), ("elevator", "elevator")):
+            y = np.full(t.size, np.nan)  # a diverged run stops early: NaN afterwards
+            v = np.asarray(r.log[name], dtype=float)
+            y[:v.size] = v
+            ch[key] = y
+        runs[label] = MappingProxyType(ch)
     return ClosedLoopStage(
-        t=T, open_loop=runs["open loop"], averaged_lqr=runs["averaged LQR"],
+        t=t, open_loop=runs["open loop"], averaged_lqr=runs["averaged LQR"],
         periodic_lqr=runs["periodic LQR"],
         perturbation="δw = +1 m/s and a nose-up attitude error of 0.1 rad from the trim "
                      f"state at phase 0; {n_strokes} strokes; controller at {ctl.samples} "
-                     "samples per stroke (zero-order hold)",
-        final_error=MappingProxyType(errors))
+                     f"samples per stroke, zero-order hold after a {1e3 * ctl.delay:.2f} ms "
+                     "computation delay",
+        final_error=MappingProxyType(errors), results=MappingProxyType(results))
 
 
 class _Skip(Exception):

@@ -302,7 +302,8 @@ def plot_floquet(stage: Any) -> Figure:
 
 
 def plot_control(stage: Any) -> Figure:
-    """Closed-loop multipliers of the periodic LQR and of the averaged-model LQR gain.
+    """Closed-loop multipliers of the periodic LQR and of the averaged-model LQR gain
+    (sampled, delayed LTP loop).
 
     Parameters
     ----------
@@ -312,13 +313,13 @@ def plot_control(stage: Any) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    _need(stage, ("periodic", "averaged_gain_multipliers"), "plot_control")
+    _need(stage, ("periodic", "lqr"), "plot_control")
     fig = _figure(5.0, 4.5)
     ax = fig.subplots()
     th = np.linspace(0, 2 * np.pi, 361)
     ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8)
-    m1 = np.asarray(stage.periodic.closed_loop_multipliers)
-    m2 = np.asarray(stage.averaged_gain_multipliers)
+    m1 = np.asarray(stage.periodic.multipliers)
+    m2 = np.asarray(stage.lqr.multipliers)
     ax.plot(m1.real, m1.imag, "x", label="periodic LQR")
     ax.plot(m2.real, m2.imag, "o", mfc="none", label="averaged LQR on the LTP plant")
     ax.set_aspect("equal")

@@ -238,27 +238,32 @@ def _control(b: _Builder, c: Any) -> None:
     from ornithopter.report import figures as F
 
     rows = [("controlled states", ", ".join(c.states)),
-            ("open-loop spectral radius [-]", _fmt(c.open_loop_radius)),
-            ("periodic LQR: samples per stroke [-]", str(c.samples)),
-            ("periodic LQR: closed-loop spectral radius [-]",
-             _fmt(c.periodic.spectral_radius)),
-            ("periodic LQR: Riccati residual [-]", _fmt(c.periodic.residual)),
-            ("averaged LQR on the LTP plant: spectral radius [-]",
-             _fmt(np.max(np.abs(c.averaged_gain_multipliers)))),
-            ("averaged LQR: largest closed-loop eigenvalue real part [1/s]",
-             _fmt(np.max(np.asarray(c.lqr.closed_loop_eigenvalues).real)))]
+            ("commanded inputs", ", ".join(c.inputs)),
+            ("samples per stroke [-]", str(c.samples)),
+            ("computation delay [ms]", _fmt(1e3 * c.delay)),
+            ("sampled open loop: spectral radius [-]", _fmt(c.open_loop_radius))]
+    for label, d in (("periodic LQR", c.periodic), ("averaged LQR", c.lqr)):
+        gm = min((m.gain_margin for m in d.margins), default=float("inf"))
+        pm = min((m.phase_margin for m in d.margins), default=float("inf"))
+        rows += [(f"{label}: closed-loop spectral radius [-]", _fmt(d.spectral_radius)),
+                 (f"{label}: LQ cost trace P₀ [-]", _fmt(d.cost)),
+                 (f"{label}: smallest loop gain / phase margin [-, deg]",
+                  f"{_fmt(gm)} / {_fmt(pm)}")]
+    if c.lqr.lqr is not None:
+        rows.append(("averaged LQR: largest closed-loop eigenvalue real part [1/s]",
+                     _fmt(np.max(np.asarray(c.lqr.lqr.closed_loop_eigenvalues).real))))
     b.table(("quantity", "value"), rows, "Controllers")
     b.figure(lambda: F.plot_control(c),
-             "Closed-loop Floquet multipliers of the periodic LQR and of the averaged-model "
-             "LQR gain applied to the periodic plant.")
+             "Closed-loop multipliers over one stroke of the sampled, delayed LTP loop: "
+             "periodic LQR and the averaged-model LQR gain.")
 
 
 def _closed_loop(b: _Builder, c: Any) -> None:
     from ornithopter.report import figures as F
 
     b.text(f"Initial perturbation: {c.perturbation}.")
-    b.table(("run", "RMS deviation from the orbit over the last stroke, each state divided "
-             "by its Bryson scale [-]"),
+    b.table(("run", "RMS deviation from the orbit's phase-0 state at the last stroke, each "
+             "state divided by its Bryson scale [-]"),
             list(c.final_error.items()), "Closed-loop nonlinear simulations")
     b.figure(lambda: F.plot_closed_loop(c),
              "Nonlinear simulations from the perturbed trim state: open loop, averaged LQR "
