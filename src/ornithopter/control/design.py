@@ -1,8 +1,9 @@
 """Feedback designs for the flight model about a periodic trim, their linear comparison, and
 their nonlinear closed-loop evaluation (SPEC §7, issue 6 item 7).
 
-Three designs, all run as a discrete controller at K samples per stroke (h = T / K) with a
-zero-order hold and a computation delay τ (:class:`ornithopter.sim.closed_loop.SampledFeedback`):
+Four designs, all run as a discrete controller at K samples per stroke (h = T / K) with a
+zero-order hold and a computation delay τ (:class:`ornithopter.sim.closed_loop.SampledFeedback`,
+:class:`ornithopter.sim.closed_loop.OutputFeedback`):
 
 ``lqr``
     Continuous LQR on the stroke-averaged LTI model (Ā, B̄) (python-control ``lqr``; Anderson
@@ -16,10 +17,18 @@ zero-order hold and a computation delay τ (:class:`ornithopter.sim.closed_loop.
     stroke, W = K), so the stroke ripple is not fed back (Grauer & Hubbard 2013 feed back
     cycle-averaged motion); its multipliers come from
     :func:`ornithopter.control.stroke_filtered_loop`.
+``periodic_lqg``
+    Output feedback: the ``periodic`` regulator fed the estimate of a stroke-synchronous
+    periodic Kalman filter (:func:`ornithopter.control.estimation.periodic_lqg`) designed
+    on the same sampled plant with the avionics' output map (:func:`measurement_model`:
+    gyro, accelerometer at the IMU, magnetometer) and the sensor models' noise
+    (:func:`ornithopter.sim.closed_loop.avionics`); process noise :data:`PROCESS_NOISE`.
 
-Controlled states: the LTP model without the neutral directions (position, heading, crank
-phase, SPEC §7); a symmetric (longitudinal) trim is controlled longitudinally with throttle
-and elevator. Weights follow Bryson's rule (Bryson & Ho, *Applied Optimal Control*, 1975,
+Controlled states: the LTP model without the neutral directions (position, crank phase,
+SPEC §7); a symmetric (longitudinal) trim is controlled longitudinally with throttle and
+elevator by default; ``axes="full"`` adds the lateral states, the heading error att_z
+(heading hold: the magnetometer sees it) and the rudder (tail-roll servo).
+Weights follow Bryson's rule (Bryson & Ho, *Applied Optimal Control*, 1975,
 §5.4): Q = diag(1 / x_max²), R = diag(1 / u_max²); the sampled designs use Q h, R h per
 sample so the costs compare with the continuous one.
 """
@@ -37,19 +46,35 @@ from numpy.typing import NDArray
 
 from ornithopter.control.analysis import LoopMargins, loop_margins
 from ornithopter.control.averaged import LQRResult, lqr
+from ornithopter.control.estimation import (
+    PeriodicKalman,
+    PeriodicLQG,
+    measured_plant,
+    periodic_lqg,
+)
 from ornithopter.control.filtered import stroke_filtered_loop
 from ornithopter.control.periodic import closed_loop_multipliers, periodic_lq_cost
 from ornithopter.control.sampled import discrete_controller
 from ornithopter.errors import ModelError
 from ornithopter.linear.lifting import PeriodicDiscreteSystem, discretize
 from ornithopter.linear.ltp import LinearModel, LTPModel
-from ornithopter.sim.closed_loop import ClosedLoopResult, SampledFeedback, simulate_closed_loop
-from ornithopter.sim.flight import FlightModel
+from ornithopter.sim.closed_loop import (
+    AVIONICS_CHANNELS,
+    ClosedLoopResult,
+    OutputFeedback,
+    SampledFeedback,
+    avionics,
+    simulate_closed_loop,
+)
+from ornithopter.sim.flight import N_BASE, FlightModel
 
 __all__ = [
     "BRYSON",
+    "KINDS",
     "LATERAL_STATES",
+    "LONGITUDINAL_CHANNELS",
     "LONGITUDINAL_STATES",
+    "PROCESS_NOISE",
     "DesignRow",
     "DispersionResult",
     "FlightDesign",
@@ -57,6 +82,7 @@ __all__ = [
     "compare_flight_designs",
     "design",
     "disperse_robustness",
+    "measurement_model",
     "reduced_plant",
     "tail_cramer_rao",
 ]
@@ -64,12 +90,24 @@ __all__ = [
 LONGITUDINAL_STATES = ("att_y", "u", "w", "q", "flap_freq", "tail_pitch_servo_pos",
                        "tail_pitch_servo_rate")
 LATERAL_STATES = ("att_x", "v", "p", "r", "tail_roll_servo_pos", "tail_roll_servo_rate")
+#: Avionics channels of a longitudinal output-feedback design (the others stay at the orbit's
+#: values in symmetric flight).
+LONGITUDINAL_CHANNELS = ("gyro_y", "acc_x", "acc_z", "mag_x", "mag_z")
+#: Process-noise intensities of the periodic Kalman filter's design model, per state
+#: [state units / √s]: W = h diag(σ²) per sample of length h (gusts and model error enter
+#: the velocity and rate equations; small terms elsewhere keep every mode excited).
+PROCESS_NOISE: Mapping[str, float] = {
+    "att_x": 0.2, "att_y": 0.2, "att_z": 0.2, "u": 0.5, "v": 0.5, "w": 0.5, "p": 2.0,
+    "q": 2.0, "r": 2.0, "flap_freq": 0.2, "tail_pitch_servo_pos": 0.02,
+    "tail_pitch_servo_rate": 0.5, "tail_roll_servo_pos": 0.02, "tail_roll_servo_rate": 0.5}
+#: Design kinds of :func:`design`.
+KINDS = ("lqr", "periodic", "filtered", "periodic_lqg")
 #: Bryson's rule scales: the largest acceptable deviation of each state / input [SI].
 BRYSON: Mapping[str, float] = {
     "att_x": 0.1, "att_y": 0.1, "u": 1.0, "v": 1.0, "w": 1.0, "p": 1.0, "q": 1.0, "r": 1.0,
     "flap_freq": 1.0, "tail_pitch_servo_pos": 0.2, "tail_pitch_servo_rate": 5.0,
     "tail_roll_servo_pos": 0.2, "tail_roll_servo_rate": 5.0, "throttle": 0.2,
-    "elevator": 0.2, "rudder": 0.2}
+    "elevator": 0.2, "rudder": 0.2, "att_z": 0.2}
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,8 +117,8 @@ class FlightDesign:
     Attributes
     ----------
     kind : str
-        "lqr", "periodic" or "filtered".
-    feedback : SampledFeedback
+        "lqr", "periodic", "filtered" or "periodic_lqg".
+    feedback : SampledFeedback or OutputFeedback
         The controller to fly (:func:`ornithopter.sim.closed_loop.simulate_closed_loop`).
     plant : LTPModel
         The reduced LTP plant (controlled states and inputs).
@@ -105,10 +143,12 @@ class FlightDesign:
         Continuous weights (diagonals) [1 / unit²].
     open_loop_radius : float
         Spectral radius of the sampled open loop (controlled states only).
+    estimator : PeriodicKalman or None
+        ``periodic_lqg``: the periodic Kalman filter (its ``plant`` is ``sampled``).
     """
 
     kind: str
-    feedback: SampledFeedback
+    feedback: SampledFeedback | OutputFeedback
     plant: LTPModel
     averaged: LinearModel
     sampled: PeriodicDiscreteSystem
@@ -121,6 +161,7 @@ class FlightDesign:
     Q: NDArray[np.float64]
     R: NDArray[np.float64]
     open_loop_radius: float
+    estimator: PeriodicKalman | None = None
 
 
 def reduced_plant(ltp: LTPModel, *, states: Sequence[str], inputs: Sequence[str]) -> LTPModel:
@@ -136,6 +177,7 @@ def reduced_plant(ltp: LTPModel, *, states: Sequence[str], inputs: Sequence[str]
     Returns
     -------
     LTPModel
+        With the columns of C and D of the kept states and inputs (all outputs).
     """
     if not isinstance(ltp, LTPModel):
         raise ModelError(f"ltp must be an LTPModel, got {type(ltp).__name__}")
@@ -146,22 +188,102 @@ def reduced_plant(ltp: LTPModel, *, states: Sequence[str], inputs: Sequence[str]
         raise ModelError(f"unknown state or input: {exc}") from None
     A = ltp.A[:, ix][:, :, ix]
     B = ltp.B[:, ix][:, :, iu]
-    return LTPModel(A, B, ltp.period, state_names=tuple(states), input_names=tuple(inputs),
-                    independent_variable=ltp.independent_variable)
+    return LTPModel(A, B, ltp.period, ltp.C[:, :, ix], ltp.D[:, :, iu],
+                    state_names=tuple(states), input_names=tuple(inputs),
+                    output_names=ltp.output_names,
+                    independent_variable=ltp.independent_variable,
+                    interpolation=ltp.interpolation)
 
 
-def _default_channels(trim: Any, ltp: LTPModel) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    sym = bool(getattr(trim, "symmetric", False))
-    want = LONGITUDINAL_STATES if sym else (*LONGITUDINAL_STATES, *LATERAL_STATES)
+def _default_channels(trim: Any, ltp: LTPModel, axes: str
+                      ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    if axes not in ("auto", "longitudinal", "full"):
+        raise ModelError(f"axes must be 'auto', 'longitudinal' or 'full', got {axes!r}")
+    sym = bool(getattr(trim, "symmetric", False)) if axes == "auto" else axes == "longitudinal"
+    want = LONGITUDINAL_STATES if sym else (*LONGITUDINAL_STATES, *LATERAL_STATES, "att_z")
     states = tuple(s for s in want if s in ltp.state_names)
     inputs = tuple(s for s in ltp.input_names if not (sym and s == "rudder"))
     return states, inputs
 
 
-def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "periodic",
-           "filtered"] = "lqr", *, samples_per_stroke: int = 20, delay: float | None = None,
+def _channels(axes_states: Sequence[str]) -> tuple[str, ...]:
+    lateral = any(s in axes_states for s in LATERAL_STATES)
+    return AVIONICS_CHANNELS if lateral else LONGITUDINAL_CHANNELS
+
+
+def measurement_model(model: FlightModel, trim: Any, plant: LTPModel,
+                      channels: Sequence[str]) -> LTPModel:
+    """``plant`` with its outputs replaced by the avionics channels ``channels``.
+
+    Gyro and accelerometer rows are those of :func:`ornithopter.linearize` (C and D: the
+    specific force depends on the input through the state derivative); the magnetometer
+    (:data:`~ornithopter.sim.closed_loop.AVIONICS_CHANNELS`, µT) depends on the attitude
+    alone: with q = q̄ ⊗ exp(δθ / 2) its body-axis reading m = R_m C_bn B_ned changes by
+    δm = R_m [m̄_b ×] δθ, m̄_b = C_bn(q̄) B_ned (Markley & Crassidis 2014, §6.2).
+
+    Parameters
+    ----------
+    model : FlightModel
+    trim : PeriodicTrim
+    plant : LTPModel
+        Reduced plant (:func:`reduced_plant`) with the linearization's outputs.
+    channels : sequence of str
+
+    Returns
+    -------
+    LTPModel
+        Outputs ``channels`` on the plant's time grid.
+    """
+    from ornithopter.rotations import quat_to_dcm
+    from ornithopter.sim.closed_loop import _orbit, _reference, avionics
+
+    av = avionics(model)
+    channels = tuple(channels)
+    bad = [c for c in channels if c not in AVIONICS_CHANNELS]
+    if bad:
+        raise ModelError(f"unknown channels {bad}; choose from {AVIONICS_CHANNELS}")
+    missing = [c for c in channels if c not in av.available]
+    if missing:
+        raise ModelError(f"the vehicle has no sensor for {', '.join(missing)}")
+    n, m, nt = plant.n_states, plant.n_inputs, plant.n_t
+    C = np.zeros((nt, len(channels), n))
+    D = np.zeros((nt, len(channels), m))
+    att = [plant.state_names.index(a) if a in plant.state_names else -1
+           for a in ("att_x", "att_y", "att_z")]
+    orbit, ph, T = _orbit(trim, model.n_x)
+    phase0 = float(orbit[0, N_BASE + 1])
+    mbar = np.empty((nt, 3))
+    for k, t in enumerate(plant.times):
+        xb = _reference(orbit, ph, phase0, phase0 + t / T)
+        mbar[k] = quat_to_dcm(xb[3:7]).T @ av.field_ned
+    for r, c in enumerate(channels):
+        if c.startswith("mag"):
+            i = "xyz".index(c[-1])
+            for k in range(nt):
+                mx = av.mag_dcm @ np.array([[0.0, -mbar[k, 2], mbar[k, 1]],
+                                            [mbar[k, 2], 0.0, -mbar[k, 0]],
+                                            [-mbar[k, 1], mbar[k, 0], 0.0]])
+                for a, col in enumerate(att):
+                    if col >= 0:
+                        C[k, r, col] = mx[i, a]
+        else:
+            j = plant.output_names.index(c)
+            C[:, r] = plant.C[:, j]
+            D[:, r] = plant.D[:, j]
+    return LTPModel(plant.A, plant.B, plant.period, C, D, state_names=plant.state_names,
+                    input_names=plant.input_names, output_names=channels,
+                    independent_variable=plant.independent_variable,
+                    interpolation=plant.interpolation)
+
+
+def design(model: FlightModel, trim: Any, ltp: LTPModel,
+           kind: Literal["lqr", "periodic", "filtered", "periodic_lqg"] = "lqr", *,
+           samples_per_stroke: int = 20, delay: float | None = None,
            states: Sequence[str] | None = None, inputs: Sequence[str] | None = None,
-           scales: Mapping[str, float] | None = None) -> FlightDesign:
+           scales: Mapping[str, float] | None = None,
+           axes: Literal["auto", "longitudinal", "full"] = "auto",
+           channels: Sequence[str] | None = None,
+           process_noise: Mapping[str, float] | None = None) -> FlightDesign:
     """Design a discrete feedback controller for ``model`` about ``trim``.
 
     Parameters
@@ -171,7 +293,7 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
         The orbit (``ornithopter.trim``).
     ltp : LTPModel
         ``ornithopter.linearize(model, trim)`` (time as the independent variable).
-    kind : {"lqr", "periodic", "filtered"}
+    kind : {"lqr", "periodic", "filtered", "periodic_lqg"}
         Module docstring.
     samples_per_stroke : int
         K: the controller samples at K / T [Hz]; T / K must be a multiple of the trim grid
@@ -179,9 +301,18 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     delay : float, optional
         Computation delay τ [s]; default one step of the trim grid, T / trim.n_steps.
     states, inputs : sequence of str, optional
-        Controlled states and inputs (default: module docstring).
+        Controlled states and inputs (default from ``axes``).
     scales : mapping, optional
         Bryson scales overriding :data:`BRYSON` [state / input units].
+    axes : {"auto", "longitudinal", "full"}
+        Default channels: longitudinal (:data:`LONGITUDINAL_STATES`; throttle, elevator) or
+        longitudinal and lateral (also :data:`LATERAL_STATES`, the heading error att_z and
+        the rudder); "auto" is longitudinal for a symmetric trim.
+    channels : sequence of str, optional
+        ``periodic_lqg``: measured avionics channels (default
+        :data:`LONGITUDINAL_CHANNELS` for a longitudinal design, all nine otherwise).
+    process_noise : mapping, optional
+        ``periodic_lqg``: intensities overriding :data:`PROCESS_NOISE` [units / √s].
 
     Returns
     -------
@@ -189,8 +320,8 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     """
     if not isinstance(model, FlightModel):
         raise ModelError(f"model must be a FlightModel, got {type(model).__name__}")
-    if kind not in ("lqr", "periodic", "filtered"):
-        raise ModelError(f"kind must be 'lqr', 'periodic' or 'filtered', got {kind!r}")
+    if kind not in KINDS:
+        raise ModelError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     K = samples_per_stroke
     if isinstance(K, bool) or int(K) != K or K < 2:
         raise ModelError(f"samples_per_stroke must be an integer >= 2, got {K!r}")
@@ -202,7 +333,7 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     tau = T / int(trim.n_steps) if delay is None else float(delay)
     if not (math.isfinite(tau) and 0.0 <= tau < T / K):
         raise ModelError(f"delay must be in [0, T / K) = [0, {T / K:.4g}) s, got {delay!r}")
-    ds, di = _default_channels(trim, ltp)
+    ds, di = _default_channels(trim, ltp, axes)
     states = ds if states is None else tuple(states)
     inputs = di if inputs is None else tuple(inputs)
     sc = dict(BRYSON)
@@ -220,7 +351,12 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     avg = red.averaged()
     h = T / K
     n, m = len(states), len(inputs)
-    sampled = discretize(red, n_samples=K, delay=tau)
+    if kind == "periodic_lqg":
+        chans = _channels(states) if channels is None else tuple(channels)
+        meas = measurement_model(model, trim, red, chans)
+        sampled = measured_plant(discretize(meas, n_samples=K, delay=tau))
+    else:
+        sampled = discretize(red, n_samples=K, delay=tau)
     nz = sampled.n_states
     Qz = np.zeros((nz, nz))
     Qz[:n, :n] = np.diag(Qd * h)
@@ -228,34 +364,86 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel, kind: Literal["lqr", "p
     free = discretize(red, n_samples=K, delay=0.0)
     mu_open = closed_loop_multipliers(free, np.zeros((m, n)))
     lq: LQRResult | None = None
-    if kind == "periodic":
-        ctl = discrete_controller(red, Qd * h, Rd * h, n_samples=K, delay=tau,
-                                  method="lifted")
-        gains = np.array(ctl.gains)
+    est: PeriodicKalman | None = None
+    if kind == "periodic_lqg":
+        pn = dict(PROCESS_NOISE)
+        if process_noise is not None:
+            for k_, v in process_noise.items():
+                if not (math.isfinite(v) and v >= 0):
+                    raise ModelError(f"process noise of {k_!r} must be >= 0, got {v!r}")
+                pn[str(k_)] = float(v)
+        try:
+            Wd = np.array([h * pn[s] ** 2 for s in states])
+        except KeyError as exc:
+            raise ModelError(f"no process noise for {exc}; give process_noise=") from None
+        Wz = np.zeros((nz, nz))
+        Wz[:n, :n] = np.diag(Wd)
+        av = avionics(model)
+        Vd = np.array([av.noise[AVIONICS_CHANNELS.index(c)] ** 2 for c in chans])
+        if np.any(Vd <= 0):
+            raise ModelError("every measured channel needs a positive noise figure in the "
+                             "vehicle's sensor models")
+        lqg = periodic_lqg(sampled, Qz, Rh, Wz, np.diag(Vd), method="lifted")
+        est = lqg.estimator
+        gains = np.array(lqg.gains)
         mean_gain = gains[:, :, :n].mean(axis=0)
+        mu = np.asarray(lqg.multipliers)
+        cost = _lqg_cost(lqg, Qz, Rh)
+        fb: SampledFeedback | OutputFeedback = OutputFeedback(
+            gains, states, inputs, K, tau, sampled.A, sampled.B, sampled.C,
+            est.update_gains, chans, name=kind)
     else:
-        lq = lqr(avg, Qd, Rd)
-        gains = np.zeros((1, m, nz))
-        gains[0, :, :n] = lq.K
-        mean_gain = np.asarray(lq.K)
-    window = K if kind == "filtered" else 1
-    if kind == "filtered":
-        fl = stroke_filtered_loop(sampled, np.broadcast_to(gains, (K, m, nz)), window=K)
-        mu = np.asarray(fl.multipliers)
-        cost = float("nan")
-    else:
-        Gk = np.broadcast_to(gains, (K, m, nz))
-        mu = np.asarray(closed_loop_multipliers(sampled, Gk))
-        P = periodic_lq_cost(sampled, Gk, Qz, Rh)
-        cost = float(np.trace(P[0]))
+        if kind == "periodic":
+            ctl = discrete_controller(red, Qd * h, Rd * h, n_samples=K, delay=tau,
+                                      method="lifted")
+            gains = np.array(ctl.gains)
+            mean_gain = gains[:, :, :n].mean(axis=0)
+        else:
+            lq = lqr(avg, Qd, Rd)
+            gains = np.zeros((1, m, nz))
+            gains[0, :, :n] = lq.K
+            mean_gain = np.asarray(lq.K)
+        window = K if kind == "filtered" else 1
+        if kind == "filtered":
+            fl = stroke_filtered_loop(sampled, np.broadcast_to(gains, (K, m, nz)), window=K)
+            mu = np.asarray(fl.multipliers)
+            cost = float("nan")
+        else:
+            Gk = np.broadcast_to(gains, (K, m, nz))
+            mu = np.asarray(closed_loop_multipliers(sampled, Gk))
+            P = periodic_lq_cost(sampled, Gk, Qz, Rh)
+            cost = float(np.trace(P[0]))
+        fb_gains = gains if kind == "periodic" else gains[:, :, :n]
+        fb = SampledFeedback(fb_gains, states, inputs, K, delay=tau, window=window, name=kind)
     rho = float(np.max(np.abs(mu)))
     margins = loop_margins(avg, mean_gain)
-    fb_gains = gains if kind == "periodic" else gains[:, :, :n]
-    fb = SampledFeedback(fb_gains, states, inputs, K, delay=tau, window=window, name=kind)
     return FlightDesign(kind=kind, feedback=fb, plant=red, averaged=avg, sampled=sampled,
                         multipliers=mu, spectral_radius=rho, stable=rho < 1.0, cost=cost,
                         margins=margins, lqr=lq, Q=Qd, R=Rd,
-                        open_loop_radius=float(np.max(np.abs(mu_open))))
+                        open_loop_radius=float(np.max(np.abs(mu_open))), estimator=est)
+
+
+def _lqg_cost(lqg: PeriodicLQG, Qz: np.ndarray, Rh: np.ndarray) -> float:
+    """trace of the LQ cost of the LQG loop from z₀ ~ N(0, I), ẑ₀ = 0 (no noise).
+
+    u_k = −H_k ζ_k with ζ = (z, ẑ_{k|k−1}), H_k = G_k [M_k C_k, I − M_k C_k]; the cost
+    Σ ζᵀ diag(Q, 0) ζ + uᵀ R u is the periodic Lyapunov solution of the closed loop
+    (:func:`ornithopter.control.periodic_lq_cost` with a zero input matrix)."""
+    cl = lqg.closed_loop
+    plant = lqg.estimator.plant
+    K, nz = plant.n_samples, plant.n_states
+    m = plant.n_inputs
+    H = np.empty((K, m, 2 * nz))
+    for k in range(K):
+        MC = lqg.estimator.update_gains[k] @ plant.C[k]
+        H[k] = lqg.gains[k] @ np.hstack([MC, np.eye(nz) - MC])
+    sys0 = PeriodicDiscreteSystem(cl.A, np.zeros((K, 2 * nz, m)), np.zeros((K, 0, 2 * nz)),
+                                  np.zeros((K, 0, m)), cl.dt, cl.state_names,
+                                  plant.input_names, ())
+    Q2 = np.zeros((2 * nz, 2 * nz))
+    Q2[:nz, :nz] = Qz
+    P = periodic_lq_cost(sys0, -H, Q2, Rh)
+    return float(np.trace(P[0][:nz, :nz]))
 
 
 @dataclass(frozen=True)
