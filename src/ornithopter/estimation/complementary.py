@@ -27,9 +27,17 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from ornithopter.errors import EstimationError
-from ornithopter.estimation._quat import as_vectors, dcm_from_q, qexp, qmul, qnormalize
-from ornithopter.estimation.mekf import _accumulate, _initial_attitude, _predict
-from ornithopter.estimation.references import reference_windows
+from ornithopter.estimation._quat import dcm_from_q, qexp, qmul, qnormalize
+from ornithopter.estimation.mekf import (
+    _accumulate,
+    _batch_inputs,
+    _frame_force,
+    _predict,
+    _restart_window,
+    _start,
+    _Streaming,
+    _track_step,
+)
 from ornithopter.estimation.results import AttitudeEstimate
 
 __all__ = ["ComplementaryFilter", "complementary_filter"]
@@ -74,10 +82,7 @@ def _cf_kernel(t, gyro, acc, mag, win_end, w_old, w_new, w_prev, dt_med, q0, b0,
         if k > 0:
             dt = t[k] - t[k - 1]
             _predict(q, b, P, gyro[k - 1], gyro[k], dt, 0.0, 0.0, Phi, tmp4, dq, A66)
-            qmul(qg, dq, tmp4)  # the gyro-only track takes the same increment
-            for i in range(4):
-                qg[i] = tmp4[i]
-            qnormalize(qg)
+            _track_step(qg, dq, tmp4)
         dcm_from_q(qg, Cg)
         if w_old[k] > 0.0:
             _accumulate(sumf, Cg, acc[k], w_old[k])
@@ -94,17 +99,8 @@ def _cf_kernel(t, gyro, acc, mag, win_end, w_old, w_new, w_prev, dt_med, q0, b0,
                         y[i] /= ny
                     _correct(q, b, y, yhat, kp, ki, wsum * dt_med, None, tmp4, dq)
                     n_upd += 1
-            sumf[:] = 0.0
-            wsum = 0.0
-            if k > 0 and w_prev[k] > 0.0:
-                for i in range(3):
-                    sumf[i] += w_prev[k] * prevf[i]
-                wsum += w_prev[k]
-            if w_new[k] > 0.0:
-                _accumulate(sumf, Cg, acc[k], w_new[k])
-                wsum += w_new[k]
-        for i in range(3):
-            prevf[i] = Cg[i, 0] * acc[k, 0] + Cg[i, 1] * acc[k, 1] + Cg[i, 2] * acc[k, 2]
+            wsum = _restart_window(sumf, prevf, Cg, acc[k], w_prev[k], w_new[k], k)
+        _frame_force(prevf, Cg, acc[k])
         if nm > 0.0 and np.isfinite(mag[k, 0]) and np.isfinite(mag[k, 1]) \
                 and np.isfinite(mag[k, 2]):
             dcm_from_q(q, C)
@@ -170,35 +166,13 @@ def complementary_filter(
     AttitudeEstimate
         With ``attitude_std`` and ``bias_std`` None (the filter carries no covariance).
     """
-    tt = np.asarray(t, dtype=float)
-    if tt.ndim != 1 or tt.size < 2 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
-        raise EstimationError("t must be a finite, strictly increasing 1-D array (N >= 2)")
-    n = tt.size
-    w = as_vectors(gyro, "gyro", n=n)
-    a = np.asarray(acc, dtype=float)
-    if a.shape != (n, 3):
-        raise EstimationError(f"acc must have shape ({n}, 3), got {a.shape}")
     for name, val in (("kp", kp), ("ki", ki), ("k_mag", k_mag)):
         if not np.isfinite(val) or val < 0:
             raise EstimationError(f"{name} must be finite and non-negative, got {val!r}")
-    if mag is not None:
-        m = np.asarray(mag, dtype=float)
-        if m.shape != (n, 3):
-            raise EstimationError(f"mag must have shape ({n}, 3), got {m.shape}")
-        if mag_ref is None:
-            raise EstimationError("mag given without mag_ref (the field in NED)")
-        mref = np.asarray(mag_ref, dtype=float).reshape(3)
-    else:
-        m, mref = np.full((n, 3), np.nan), np.zeros(3)
-    win = reference_windows(tt, w, a, reference=reference, strokes=strokes,
-                            flap_frequency=flap_frequency)
-    if q0 is None:
-        qi = _initial_attitude(tt, w, a, m if mag is not None else None,
-                               mref if mag is not None else None, win)
-    else:
-        qi = np.asarray(q0, dtype=float).reshape(4)
-        qi = qi / np.linalg.norm(qi)
-    bi = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
+    tt, w, a, m, mref, win = _batch_inputs(t, gyro, acc, mag, mag_ref, reference=reference,
+                                           strokes=strokes, flap_frequency=flap_frequency)
+    n = tt.size
+    qi, bi = _start(tt, w, a, m, mref, mag is not None, win, q0, bias0)
     q_out, b_out = np.empty((n, 4)), np.empty((n, 3))
     n_upd = _cf_kernel(tt, w, np.ascontiguousarray(win.acc), np.ascontiguousarray(m),
                        win.window_end, win.w_old, win.w_new, win.w_prev,
@@ -210,7 +184,7 @@ def complementary_filter(
                             reference=win.reference, n_updates=int(n_upd), n_rejected=0)
 
 
-class ComplementaryFilter:
+class ComplementaryFilter(_Streaming):
     """Streaming explicit complementary filter; one :meth:`update` per IMU sample.
 
     Parameters
@@ -231,51 +205,17 @@ class ComplementaryFilter:
     def __init__(self, q0: ArrayLike, *, window: int = 1, kp: float = 1.0, ki: float = 0.05,
                  k_mag: float = 1.0, mag_ref: ArrayLike | None = None,
                  bias0: ArrayLike | None = None):
-        q = np.asarray(q0, dtype=float).reshape(4)
-        self._q = q / np.linalg.norm(q)
-        self._qg = self._q.copy()
-        self._b = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
-        if not isinstance(window, int | np.integer) or window < 1:
-            raise EstimationError(f"window must be a positive integer, got {window!r}")
-        self._window = int(window)
+        super().__init__(q0, window, mag_ref, bias0)
         self._kp, self._ki, self._km = float(kp), float(ki), float(k_mag)
-        self._mref = None if mag_ref is None else np.asarray(mag_ref, dtype=float).reshape(3)
-        self._last: np.ndarray | None = None
-        self._sumf = np.zeros(3)
         self._span = 0.0
-        self._cnt = 0
-        self._seen = 0
-
-    @property
-    def q(self) -> np.ndarray:
-        """Current q_nb (copy)."""
-        return self._q.copy()
-
-    @property
-    def gyro_bias(self) -> np.ndarray:
-        """Current bias estimate [rad/s] (copy)."""
-        return self._b.copy()
 
     def update(self, dt: float, gyro: ArrayLike, acc: ArrayLike | None = None,
                mag: ArrayLike | None = None) -> np.ndarray:
         """Advance by one sample (``dt`` [s] since the previous one); returns q_nb."""
-        wk = np.asarray(gyro, dtype=float).reshape(3)
-        tmp4, dq, P, S = np.empty(4), np.empty(4), np.zeros((6, 6)), np.empty((6, 6))
-        if self._last is not None:
-            _predict(self._q, self._b, P, self._last, wk, float(dt), 0.0, 0.0, S, tmp4, dq,
-                     np.empty((6, 6)))
-            qg = np.empty(4)
-            qmul(self._qg, dq, qg)
-            qnormalize(qg)
-            self._qg = qg
-        self._last = wk
-        C, Cg = np.empty((3, 3)), np.empty((3, 3))
-        dcm_from_q(self._qg, Cg)
+        tmp4, dq = np.empty(4), np.empty(4)
         self._span += float(dt) if self._seen else 0.0
-        if acc is not None:
-            self._sumf += Cg @ np.asarray(acc, dtype=float).reshape(3)
-            self._cnt += 1
-        self._seen += 1
+        Cg = self._advance(dt, gyro, acc, np.zeros((6, 6)), 0.0, 0.0, tmp4, dq)
+        C = np.empty((3, 3))
         if self._seen % self._window == 0 and self._cnt:
             dcm_from_q(self._q, C)
             y = Cg.T @ self._sumf

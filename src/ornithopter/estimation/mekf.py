@@ -204,6 +204,38 @@ def _accumulate(sumf, C, f, w):
         sumf[i] += w * (C[i, 0] * f[0] + C[i, 1] * f[1] + C[i, 2] * f[2])
 
 
+@njit(cache=True, inline="always")
+def _track_step(qg, dq, tmp4):
+    """q_g <- q_g ⊗ dq, renormalised: the gyro-only track takes the filter's increment."""
+    qmul(qg, dq, tmp4)
+    for i in range(4):
+        qg[i] = tmp4[i]
+    qnormalize(qg)
+
+
+@njit(cache=True, inline="always")
+def _restart_window(sumf, prevf, Cg, f, w_prev, w_new, k):
+    """At a window end, start the next window's sum: the previous sample's share w_prev
+    (its track-frame force ``prevf``) and this sample's share w_new; returns the weight."""
+    sumf[:] = 0.0
+    wsum = 0.0
+    if k > 0 and w_prev > 0.0:
+        for i in range(3):
+            sumf[i] += w_prev * prevf[i]
+        wsum += w_prev
+    if w_new > 0.0:
+        _accumulate(sumf, Cg, f, w_new)
+        wsum += w_new
+    return wsum
+
+
+@njit(cache=True, inline="always")
+def _frame_force(out, Cg, f):
+    """out = C_g f (this sample's specific force in the track frame)."""
+    for i in range(3):
+        out[i] = Cg[i, 0] * f[0] + Cg[i, 1] * f[1] + Cg[i, 2] * f[2]
+
+
 @njit(cache=True)
 def _mekf_kernel(
     t, gyro, acc, mag, win_end, w_old, w_new, w_prev, q0, b0, P0, g, mag_ref, sv2, su2,
@@ -240,10 +272,7 @@ def _mekf_kernel(
             dt = t[k] - t[k - 1]
             _predict(q, b, P, gyro[k - 1], gyro[k], dt, sv2, su2,
                      Phi_all[k - 1] if store else Phi, tmp4, dq, A66)
-            qmul(qg, dq, tmp4)  # the gyro-only track takes the same increment
-            for i in range(4):
-                qg[i] = tmp4[i]
-            qnormalize(qg)
+            _track_step(qg, dq, tmp4)
         if store:
             q_pred[k] = q
             b_pred[k] = b
@@ -275,17 +304,8 @@ def _mekf_kernel(
                         status = 2
                         bad_k = k
                         break
-            sumf[:] = 0.0
-            wsum = 0.0
-            if k > 0 and w_prev[k] > 0.0:
-                for i in range(3):
-                    sumf[i] += w_prev[k] * prevf[i]
-                wsum += w_prev[k]
-            if w_new[k] > 0.0:
-                _accumulate(sumf, Cg, acc[k], w_new[k])
-                wsum += w_new[k]
-        for i in range(3):
-            prevf[i] = Cg[i, 0] * acc[k, 0] + Cg[i, 1] * acc[k, 1] + Cg[i, 2] * acc[k, 2]
+            wsum = _restart_window(sumf, prevf, Cg, acc[k], w_prev[k], w_new[k], k)
+        _frame_force(prevf, Cg, acc[k])
         dcm_from_q(q, C)
         if np.isfinite(mag[k, 0]) and np.isfinite(mag[k, 1]) and np.isfinite(mag[k, 2]):
             for i in range(3):
@@ -431,6 +451,52 @@ def _dcm(q: np.ndarray) -> np.ndarray:
     return C
 
 
+def _batch_inputs(t: ArrayLike, gyro: ArrayLike, acc: ArrayLike, mag: ArrayLike | None,
+                  mag_ref: ArrayLike | None, **reference: object
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, object]:
+    """The checked record of a batch attitude filter (:func:`mekf`,
+    :func:`~.complementary.complementary_filter`) and its reference windows.
+
+    Returns ``(t, gyro, acc, mag, mag_ref, windows)``: without a magnetometer ``mag`` is all
+    NaN (not sampled) and ``mag_ref`` zero; ``reference`` holds the ``reference``,
+    ``strokes`` and ``flap_frequency`` arguments of :func:`reference_windows`.
+    """
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1 or tt.size < 2 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
+        raise EstimationError("t must be a finite, strictly increasing 1-D array (N >= 2)")
+    n = tt.size
+    w = as_vectors(gyro, "gyro", n=n)
+    a = np.asarray(acc, dtype=float)
+    if a.shape != (n, 3):
+        raise EstimationError(f"acc must have shape ({n}, 3), got {a.shape}")
+    if mag is not None:
+        m = np.asarray(mag, dtype=float)
+        if m.shape != (n, 3):
+            raise EstimationError(f"mag must have shape ({n}, 3), got {m.shape}")
+        if mag_ref is None:
+            raise EstimationError("mag given without mag_ref (the field in NED)")
+        mref = np.asarray(mag_ref, dtype=float).reshape(3)
+    else:
+        m = np.full((n, 3), np.nan)
+        mref = np.zeros(3)
+    return tt, w, a, m, mref, reference_windows(tt, w, a, **reference)
+
+
+def _start(tt: np.ndarray, w: np.ndarray, a: np.ndarray, m: np.ndarray, mref: np.ndarray,
+           has_mag: bool, windows: object, q0: ArrayLike | None, bias0: ArrayLike | None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Initial (q_nb, gyro bias [rad/s]): the given ones, else TRIAD
+    (:func:`_initial_attitude`) and zero bias."""
+    if q0 is None:
+        qi = _initial_attitude(tt, w, a, m if has_mag else None, mref if has_mag else None,
+                               windows)
+    else:
+        qi = np.asarray(q0, dtype=float).reshape(4)
+        qi = qi / np.linalg.norm(qi)
+    bi = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
+    return qi, bi
+
+
 def mekf(
     t: ArrayLike,
     gyro: ArrayLike,
@@ -511,27 +577,10 @@ def mekf(
         measurements in a row were rejected (figures in the message and in
         ``.residual``, the largest normalised innovation, and ``.iterations``, the sample).
     """
-    tt = np.asarray(t, dtype=float)
-    if tt.ndim != 1 or tt.size < 2 or not np.all(np.isfinite(tt)) or np.any(np.diff(tt) <= 0):
-        raise EstimationError("t must be a finite, strictly increasing 1-D array (N >= 2)")
+    tt, w, a, m, mref, windows = _batch_inputs(
+        t, gyro, acc, mag, mag_ref, reference=reference, strokes=strokes,
+        flap_frequency=flap_frequency)
     n = tt.size
-    w = as_vectors(gyro, "gyro", n=n)
-    a = np.asarray(acc, dtype=float)
-    if a.shape != (n, 3):
-        raise EstimationError(f"acc must have shape ({n}, 3), got {a.shape}")
-    if mag is not None:
-        m = np.asarray(mag, dtype=float)
-        if m.shape != (n, 3):
-            raise EstimationError(f"mag must have shape ({n}, 3), got {m.shape}")
-        if mag_ref is None:
-            raise EstimationError("mag given without mag_ref (the field in NED)")
-        mref = np.asarray(mag_ref, dtype=float).reshape(3)
-    else:
-        m = np.full((n, 3), np.nan)
-        mref = np.zeros(3)
-    windows = reference_windows(
-        tt, w, a, reference=reference, strokes=strokes, flap_frequency=flap_frequency
-    )
     a_used, win_end = np.ascontiguousarray(windows.acc), windows.window_end
     rn = (0.3 if windows.reference == "cycle_mean" else 3.0) if ref_noise is None else ref_noise
     mn = 0.02 * float(np.linalg.norm(mref)) if mag_noise is None else mag_noise
@@ -542,13 +591,7 @@ def mekf(
             raise EstimationError(f"{name} must be finite and non-negative, got {val!r}")
     if mag is not None and not mn > 0:
         raise EstimationError("mag_noise must be positive")
-    if q0 is None:
-        qi = _initial_attitude(tt, w, a, m if mag is not None else None,
-                               mref if mag is not None else None, windows)
-    else:
-        qi = np.asarray(q0, dtype=float).reshape(4)
-        qi = qi / np.linalg.norm(qi)
-    bi = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
+    qi, bi = _start(tt, w, a, m, mref, mag is not None, windows, q0, bias0)
     P0 = np.diag([attitude_std0**2] * 3 + [bias_std0**2] * 3)
     q_out = np.empty((n, 4))
     b_out = np.empty((n, 3))
@@ -597,7 +640,59 @@ def mekf(
     )
 
 
-class MEKF:
+class _Streaming:
+    """What the streaming filters (:class:`MEKF`, :class:`~.complementary.ComplementaryFilter`)
+    share: the attitude and bias, the gyro-only track q_g of the stroke-fixed frame and the
+    accelerometer sum in that frame over the current window."""
+
+    def __init__(self, q0: ArrayLike, window: int, mag_ref: ArrayLike | None,
+                 bias0: ArrayLike | None):
+        q = np.asarray(q0, dtype=float).reshape(4)
+        self._q = q / np.linalg.norm(q)
+        self._qg = self._q.copy()
+        self._b = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
+        if not isinstance(window, int | np.integer) or window < 1:
+            raise EstimationError(f"window must be a positive integer, got {window!r}")
+        self._window = int(window)
+        self._mref = None if mag_ref is None else np.asarray(mag_ref, dtype=float).reshape(3)
+        self._last: np.ndarray | None = None
+        self._sumf = np.zeros(3)
+        self._cnt = 0
+        self._seen = 0
+
+    @property
+    def q(self) -> np.ndarray:
+        """Current q_nb estimate (copy)."""
+        return self._q.copy()
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """Current gyro-bias estimate [rad/s] (copy)."""
+        return self._b.copy()
+
+    def _advance(self, dt: float, gyro: ArrayLike, acc: ArrayLike | None, P: np.ndarray,
+                 sv2: float, su2: float, tmp4: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Propagate q, b (and P with the noise densities sv2, su2) over ``dt`` [s] and the
+        gyro track; add the specific force in the track frame. Returns C(q_g)."""
+        wk = np.asarray(gyro, dtype=float).reshape(3)
+        if self._last is not None:
+            _predict(self._q, self._b, P, self._last, wk, float(dt), sv2, su2,
+                     np.empty((6, 6)), tmp4, dq, np.empty((6, 6)))
+            qg = np.empty(4)
+            qmul(self._qg, dq, qg)
+            qnormalize(qg)
+            self._qg = qg
+        self._last = wk
+        Cg = np.empty((3, 3))
+        dcm_from_q(self._qg, Cg)
+        if acc is not None:
+            self._sumf += Cg @ np.asarray(acc, dtype=float).reshape(3)
+            self._cnt += 1
+        self._seen += 1
+        return Cg
+
+
+class MEKF(_Streaming):
     """Streaming multiplicative EKF: one :meth:`update` per IMU sample.
 
     The same filter as :func:`mekf`. For flapping flight pass ``window`` = the number of
@@ -636,35 +731,14 @@ class MEKF:
         attitude_std0: float = 0.2,
         bias_std0: float = 0.05,
     ):
-        q = np.asarray(q0, dtype=float).reshape(4)
-        self._q = q / np.linalg.norm(q)
-        self._b = np.zeros(3) if bias0 is None else np.asarray(bias0, dtype=float).reshape(3)
+        super().__init__(q0, window, mag_ref, bias0)
         self._P = np.diag([attitude_std0**2] * 3 + [bias_std0**2] * 3)
-        if not isinstance(window, int | np.integer) or window < 1:
-            raise EstimationError(f"window must be a positive integer, got {window!r}")
-        self._window = int(window)
-        self._mref = None if mag_ref is None else np.asarray(mag_ref, dtype=float).reshape(3)
         self._mn2 = (0.02 * np.linalg.norm(self._mref) if mag_noise is None else mag_noise) ** 2 \
             if self._mref is not None else 0.0
         self._sv2, self._su2 = gyro_noise**2, bias_walk**2
         self._ra, self._rm = acc_noise**2, ref_noise**2
-        self._last_gyro: np.ndarray | None = None
-        self._sumf = np.zeros(3)
-        self._qg = self._q.copy()
-        self._cnt = 0
-        self._seen = 0
         self.n_updates = 0
         self.n_rejected = 0
-
-    @property
-    def q(self) -> np.ndarray:
-        """Current q_nb estimate (copy)."""
-        return self._q.copy()
-
-    @property
-    def gyro_bias(self) -> np.ndarray:
-        """Current gyro-bias estimate [rad/s] (copy)."""
-        return self._b.copy()
 
     @property
     def covariance(self) -> np.ndarray:
@@ -693,23 +767,10 @@ class MEKF:
         numpy.ndarray, shape (4,)
             q_nb after the sample.
         """
-        wk = np.asarray(gyro, dtype=float).reshape(3)
         tmp4, dq = np.empty(4), np.empty(4)
-        if self._last_gyro is not None:
-            _predict(self._q, self._b, self._P, self._last_gyro, wk, float(dt), self._sv2,
-                     self._su2, np.empty((6, 6)), tmp4, dq, np.empty((6, 6)))
-            qg = np.empty(4)
-            qmul(self._qg, dq, qg)
-            qnormalize(qg)
-            self._qg = qg
-        self._last_gyro = wk
-        C, Cg = np.empty((3, 3)), np.empty((3, 3))
+        Cg = self._advance(dt, gyro, acc, self._P, self._sv2, self._su2, tmp4, dq)
+        C = np.empty((3, 3))
         dcm_from_q(self._q, C)
-        dcm_from_q(self._qg, Cg)
-        if acc is not None:
-            self._sumf += Cg @ np.asarray(acc, dtype=float).reshape(3)
-            self._cnt += 1
-        self._seen += 1
         if self._seen % self._window == 0 and self._cnt:
             y = Cg.T @ (self._sumf / self._cnt)
             yhat = -C[2, :] * GRAVITY
