@@ -14,7 +14,7 @@ A *model* is any object with
   signature;
 - optionally ``simulate_sensitivity(theta, manoeuvre, x0) -> (y, dy_dtheta, dy_dx0)``
   with shapes (N, n_y), (N, n_y, n_p), (N, n_y, n_x): forward sensitivities, used instead
-  of finite differences;
+  of finite differences (unless the model's ``provides_sensitivity`` is False);
 - ``n_states`` (int) when initial states are estimated.
 
 :class:`LinearStateSpaceModel` adapts continuous-time A(θ), B(θ), C(θ), D(θ) matrices,
@@ -552,7 +552,8 @@ class _Problem:
         self.n_q = self.p + self.per * len(mans)
         self.fd_step = fd_step
         self.sims = 0
-        self.has_sens = hasattr(model, "simulate_sensitivity")
+        self.has_sens = hasattr(model, "simulate_sensitivity") and bool(
+            getattr(model, "provides_sensitivity", True))
         self.sim = model.simulate if hasattr(model, "simulate") else model
 
     def split(self, q, i):

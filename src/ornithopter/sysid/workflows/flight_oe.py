@@ -6,9 +6,18 @@ maximum likelihood with the multibody dynamics, aerodynamics and actuators in th
 (Klein & Morelli, *Aircraft System Identification*, 2006, ch. 6; Grauer & Hubbard 2013,
 ch. 7). Each simulation runs the compiled fixed-step RK4 of the flight model
 (:func:`ornithopter.sim.flight.rk4_k`) with a copy of the packed parameters in which the
-chosen entries are replaced; the model's own arrays are never modified. Output
-sensitivities are the estimator's central differences on this compiled simulator (forward
-sensitivity equations are not implemented).
+chosen entries are replaced; the model's own arrays are never modified.
+
+Output sensitivities (``sensitivities``): ``"forward"`` (default) integrates the forward
+sensitivity equations S_dot = f_x S + f_theta together with the flight in one compiled RK4
+pass (:mod:`ornithopter.sim.sensitivity`; Jacobian-vector products as one-sided directional
+differences of the compiled RHS, 1 + n_d RHS evaluations per stage), ``"forward-central"``
+the same with central directional differences (1 + 2 n_d per stage, about 100 times more
+accurate), ``"central"`` none: :func:`~ornithopter.sysid.output_error` then takes central
+differences of whole simulations (2 n_p + 1 runs per iteration). Output sensitivities
+follow from the state sensitivities through the output map (states directly; Euler
+angles and air data by their analytic derivatives; auxiliary outputs by directional
+differences of the compiled output function).
 
 Parameters are named by the vehicle file:
 
@@ -37,9 +46,35 @@ from ornithopter.aero.regression import OUTPUTS, parse_terms
 from ornithopter.aero.tail import PLATE_COLS
 from ornithopter.errors import ModelError
 from ornithopter.sim.flight import AUX_NAMES, FlightModel, FlightParams, outputs_k, rk4_k
+from ornithopter.sim.sensitivity import forward_sensitivity, output_sensitivity
 from ornithopter.sysid.oem import Manoeuvre
 
-__all__ = ["FlightOutputErrorModel"]
+__all__ = ["FlightOutputErrorModel", "RunCounter"]
+
+_SENSITIVITIES = ("forward", "forward-central", "central")
+
+
+@dataclass
+class RunCounter:
+    """Work done by a :class:`FlightOutputErrorModel` (mutable; ``reset()`` to zero).
+
+    Attributes
+    ----------
+    simulations : int
+        Plain simulations (outputs only).
+    sensitivity_passes : int
+        Augmented passes (state and forward sensitivities together).
+    rhs_evaluations : int
+        Evaluations of the compiled flight-model RHS / output function, all passes.
+    """
+
+    simulations: int = 0
+    sensitivity_passes: int = 0
+    rhs_evaluations: int = 0
+
+    def reset(self) -> None:
+        """Set every count to zero."""
+        self.simulations = self.sensitivity_passes = self.rhs_evaluations = 0
 
 _DRIVE = {"gain": 0, "offset": 1, "time_constant": 2}
 _SERVO = {"natural_frequency": 0, "damping_ratio": 1}
@@ -104,6 +139,11 @@ class FlightOutputErrorModel:
         Outputs compared with the measurements (module docstring).
     substeps : int, default 1
         RK4 steps per sample interval.
+    sensitivities : {"forward", "forward-central", "central"}, default "forward"
+        How output sensitivities are computed (module docstring).
+    sensitivity_step : float, optional
+        Relative step of the directional differences, h_j = step * max(|theta_j|, 1)
+        (default :data:`ornithopter.sim.sensitivity.STEP_ONE_SIDED` or ``STEP_CENTRAL``).
 
     Attributes
     ----------
@@ -113,9 +153,10 @@ class FlightOutputErrorModel:
         Number of parameters; number of flight-model states.
     theta0 : ndarray
         The parameters' values in the model (vehicle file).
-    n_runs : int
-        Not tracked (the model is immutable): count simulations with
-        ``OutputErrorResult.n_simulations``.
+    counter : RunCounter
+        Simulations, sensitivity passes and RHS evaluations since creation (or ``reset``).
+    provides_sensitivity : bool
+        Whether :meth:`simulate_sensitivity` is offered to the estimator.
 
     Examples
     --------
@@ -131,6 +172,9 @@ class FlightOutputErrorModel:
     parameters: tuple[str, ...]
     outputs: tuple[str, ...]
     substeps: int = 1
+    sensitivities: str = "forward"
+    sensitivity_step: float | None = None
+    counter: RunCounter = field(default_factory=RunCounter, repr=False, compare=False)
     slots: tuple[_Slot, ...] = field(init=False, repr=False, compare=False)
     theta0: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -145,6 +189,11 @@ class FlightOutputErrorModel:
             raise ModelError("name at least one output")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ModelError(f"substeps must be a positive integer, got {self.substeps!r}")
+        if self.sensitivities not in _SENSITIVITIES:
+            raise ModelError(f"sensitivities must be one of {_SENSITIVITIES}, "
+                             f"got {self.sensitivities!r}")
+        if self.sensitivity_step is not None and not 0 < self.sensitivity_step < 1:
+            raise ModelError(f"sensitivity_step must lie in (0, 1), got {self.sensitivity_step}")
         known = (*self.model.state_names, *self._joint_channels(), *_EULER, *_AIR, *AUX_NAMES)
         bad = [o for o in self.outputs if o not in known]
         if bad:
@@ -175,6 +224,11 @@ class FlightOutputErrorModel:
     def n_states(self) -> int:
         """Number of flight-model states."""
         return self.model.n_x
+
+    @property
+    def provides_sensitivity(self) -> bool:
+        """False with ``sensitivities="central"`` (the estimator differences simulations)."""
+        return self.sensitivities != "central"
 
     @staticmethod
     def _get(P: FlightParams, s: _Slot) -> float:
@@ -237,20 +291,108 @@ class FlightOutputErrorModel:
         Returns NaN outputs when the flight diverges (the estimator then backs off).
         """
         P = self.params_for(theta)
-        xs = manoeuvre.x0 if x0 is None else x0
-        if xs is None:
-            raise ModelError("the manoeuvre needs x0 (the full flight state)")
-        x = np.ascontiguousarray(xs, dtype=float).copy()
-        if x.shape != (self.model.n_x,):
-            raise ModelError(f"x0 must have {self.model.n_x} entries")
+        x = self._start(manoeuvre, x0)
         x[3:7] /= np.linalg.norm(x[3:7])
         h, n_steps, U = self._grid(manoeuvre)
         X, ok = rk4_k(x, float(manoeuvre.t[0]), h, n_steps, U, P)
+        self.counter.simulations += 1
+        self.counter.rhs_evaluations += 4 * n_steps
         n_y = len(self.outputs)
         if not ok:
             return np.full((manoeuvre.t.size, n_y), np.nan)
         X = X[:: self.substeps]
         return self._outputs(manoeuvre.t, X, manoeuvre.u, P)
+
+    def _start(self, manoeuvre: Manoeuvre, x0: np.ndarray | None) -> np.ndarray:
+        xs = manoeuvre.x0 if x0 is None else x0
+        if xs is None:
+            raise ModelError("the manoeuvre needs x0 (the full flight state)")
+        x = np.array(xs, dtype=float).ravel()
+        if x.shape != (self.model.n_x,) or not np.all(np.isfinite(x)):
+            raise ModelError(f"x0 must have {self.model.n_x} finite entries")
+        if np.linalg.norm(x[3:7]) < 1e-9:
+            raise ModelError("the attitude quaternion of x0 is zero")
+        return x
+
+    def simulate_sensitivity(self, theta: np.ndarray, manoeuvre: Manoeuvre,
+                             x0: np.ndarray | None = None):
+        """Outputs and their forward sensitivities from one augmented compiled pass.
+
+        Parameters
+        ----------
+        theta : (n_p,)
+            Parameters.
+        manoeuvre : Manoeuvre
+            Inputs and times (uniform sampling).
+        x0 : (n_x,), optional
+            Initial state; when given (the estimator estimates initial states) the
+            sensitivities to it are integrated too (n_x more directions).
+
+        Returns
+        -------
+        y : (N, n_y)
+        dy_dtheta : (N, n_y, n_p)
+        dy_dx0 : (N, n_y, n_x)
+            Zeros unless ``x0`` was given.
+
+        Raises
+        ------
+        ModelError
+            ``sensitivities="central"`` (no model sensitivities) or bad input.
+        """
+        if not self.provides_sensitivity:
+            raise ModelError("this model was built with sensitivities='central'")
+        P = self.params_for(theta)
+        with_x0 = x0 is not None
+        x = self._start(manoeuvre, x0)
+        h, n_steps, U = self._grid(manoeuvre)
+        central = self.sensitivities == "forward-central"
+        sp = forward_sensitivity(P, x, float(manoeuvre.t[0]), h, n_steps, U,
+                                 [(s.table, s.index) for s in self.slots],
+                                 initial_state=with_x0, central=central,
+                                 rel_step=self.sensitivity_step, typical=1.0,
+                                 stride=self.substeps)
+        self.counter.sensitivity_passes += 1
+        self.counter.rhs_evaluations += sp.n_rhs
+        N, n_y, n_p, n_x = manoeuvre.t.size, len(self.outputs), self.n_params, self.model.n_x
+        if not sp.ok:
+            return (np.full((N, n_y), np.nan), np.full((N, n_y, n_p), np.nan),
+                    np.full((N, n_y, n_x), np.nan))
+        y, dy = self._outputs_sens(manoeuvre, sp)
+        dx0 = dy[:, :, n_p:] if with_x0 else np.zeros((N, n_y, n_x))
+        return y, np.ascontiguousarray(dy[:, :, :n_p]), dx0
+
+    def _outputs_sens(self, man: Manoeuvre, sp) -> tuple[np.ndarray, np.ndarray]:
+        """Outputs (N, n_y) and their derivatives (N, n_y, n_d) from a sensitivity pass."""
+        X, S = sp.X, sp.S  # (N, n_x), (N, n_d, n_x)
+        names = self.model.state_names
+        joints = self._joint_channels()
+        N, n_d = X.shape[0], S.shape[1]
+        y = np.empty((N, len(self.outputs)))
+        dy = np.empty((N, len(self.outputs), n_d))
+        aux = daux = None
+        euler = deuler = None
+        for c, o in enumerate(self.outputs):
+            if o in names or o in joints:
+                i = names.index(o) if o in names else joints[o]
+                y[:, c] = X[:, i]
+                dy[:, c, :] = S[:, :, i]
+            elif o in _EULER:
+                if euler is None:
+                    euler, deuler = _euler_sens(X[:, 3:7], S[:, :, 3:7])
+                k = _EULER.index(o)
+                y[:, c] = euler[:, k]
+                dy[:, c, :] = deuler[:, :, k]
+            elif o in _AIR:
+                y[:, c], dy[:, c, :] = _air_sens(o, X[:, 7:10], S[:, :, 7:10])
+            else:
+                if aux is None:
+                    aux, daux, n_eval = output_sensitivity(sp, man.t, man.u)
+                    self.counter.rhs_evaluations += n_eval
+                k = AUX_NAMES.index(o)
+                y[:, c] = aux[:, k]
+                dy[:, c, :] = daux[:, :, k]
+        return y, dy
 
     def _outputs(self, t, X, u, P) -> np.ndarray:
         names = self.model.state_names
@@ -284,3 +426,51 @@ class FlightOutputErrorModel:
         this adapter's outputs as channels, ``x0`` the full state at the first sample."""
         return Manoeuvre.from_log(log, self.model.input_names, self.outputs, x0=x0, t0=t0,
                                   t1=t1, name=name)
+
+
+def _euler_sens(q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """3-2-1 Euler angles (N, 3) of quaternions q (N, 4) and their derivatives (N, n_d, 3)
+    along dq (N, n_d, 4), differentiating the normalisation too.
+
+    phi = atan2(c32, c33), theta = asin(-c31), psi = atan2(c21, c11) with the DCM entries
+    of q_nb (DESIGN.md); d atan2(a, b) = (b da - a db) / (a^2 + b^2) and
+    d asin(s) = ds / sqrt(1 - s^2) (away from gimbal lock, where the angles themselves are
+    singular).
+    """
+    from ornithopter.rotations import quat_to_euler
+
+    n = np.linalg.norm(q, axis=1)
+    qh = q / n[:, None]
+    # derivative of q / |q|: (dq - qh (qh . dq)) / |q|
+    dqh = (dq - qh[:, None, :] * np.einsum("ni,nji->nj", qh, dq)[:, :, None]) / n[:, None, None]
+    q0, q1, q2, q3 = (qh[:, i][:, None] for i in range(4))
+    d0, d1, d2, d3 = (dqh[:, :, i] for i in range(4))
+    c32 = 2 * (q2 * q3 + q0 * q1)
+    c33 = 1 - 2 * (q1 * q1 + q2 * q2)
+    c31 = 2 * (q1 * q3 - q0 * q2)
+    c21 = 2 * (q1 * q2 + q0 * q3)
+    c11 = 1 - 2 * (q2 * q2 + q3 * q3)
+    dc32 = 2 * (d2 * q3 + q2 * d3 + d0 * q1 + q0 * d1)
+    dc33 = -4 * (q1 * d1 + q2 * d2)
+    dc31 = 2 * (d1 * q3 + q1 * d3 - d0 * q2 - q0 * d2)
+    dc21 = 2 * (d1 * q2 + q1 * d2 + d0 * q3 + q0 * d3)
+    dc11 = -4 * (q2 * d2 + q3 * d3)
+    dphi = (c33 * dc32 - c32 * dc33) / (c32 * c32 + c33 * c33)
+    dtheta = -dc31 / np.sqrt(np.maximum(1 - c31 * c31, 1e-300))
+    dpsi = (c11 * dc21 - c21 * dc11) / (c21 * c21 + c11 * c11)
+    return quat_to_euler(qh), np.stack([dphi, dtheta, dpsi], axis=2)
+
+
+def _air_sens(name: str, uvw: np.ndarray, duvw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Airspeed, alpha or beta (still air) of body velocities (N, 3) and their derivatives
+    (N, n_d) along duvw (N, n_d, 3): V = |v|, alpha = atan2(w, u), beta = asin(v / V)."""
+    u, v, w = (uvw[:, i][:, None] for i in range(3))
+    du, dv, dw = (duvw[:, :, i] for i in range(3))
+    V = np.sqrt(u * u + v * v + w * w)
+    dV = (u * du + v * dv + w * dw) / V
+    if name == "airspeed":
+        return V[:, 0], dV
+    if name == "alpha":
+        return np.arctan2(w, u)[:, 0], (u * dw - w * du) / (u * u + w * w)
+    s = np.clip(v / V, -1, 1)
+    return np.arcsin(s)[:, 0], (dv / V - v * dV / (V * V)) / np.sqrt(np.maximum(1 - s * s, 1e-300))

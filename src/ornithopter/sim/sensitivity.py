@@ -1,0 +1,489 @@
+"""Forward sensitivity equations of the flight model, integrated with its RK4 scheme.
+
+For the flight model x_dot = f(t, x, u, theta) (:func:`ornithopter.sim.flight.flight_rhs_k`)
+the sensitivities S_j = dx/dp_j of the state to a parameter theta_j, or to an initial
+state x0_i, obey the variational equations
+
+    S_j_dot = f_x S_j + f_theta e_j,    S_j(t0) = 0 (parameters) or dx(t0)/dx0_i,
+
+(Hairer, Norsett & Wanner, *Solving Ordinary Differential Equations I*, 2nd ed., 1993,
+sec. I.14; Klein & Morelli, *Aircraft System Identification*, 2006, sec. 6.3.2). The
+analytic Jacobians of the multibody + aerodynamics RHS are not available, so each
+Jacobian-vector product is a *directional difference* of the compiled RHS itself:
+
+    f_x D + f_theta e_j ~ [f(t, x + h D, u, theta + h e_j) - f(t, x, u, theta)] / h
+
+(one-sided: one extra RHS evaluation per direction and stage, error O(h)), or the central
+difference [f(x + h D, theta + h e_j) - f(x - h D, theta - h e_j)] / (2 h) (two
+evaluations, error O(h^2)). The state and its sensitivities are advanced together by the
+classical RK4 step of :func:`ornithopter.sim.flight.rk4_k`, each stage's directional
+difference taken at that stage's state along that stage's sensitivity increment, so S is
+the derivative of the *discrete* RK4 map (explicit Runge-Kutta methods commute with
+differentiation with respect to parameters and initial values, Hairer et al. sec. II.6),
+i.e. exactly what central differences of the whole simulator approximate. The RK4 step
+renormalises the quaternion, q <- q_raw / |q_raw|; its derivative is applied to S too:
+S_q <- (I - q q^T) S_q_raw / |q_raw|.
+
+Parameters are entries of the packed :class:`~ornithopter.sim.flight.FlightParams` arrays,
+named by an index map (``TABLES``: which array, which entry). The kernel perturbs them in
+place and restores them after each evaluation. So that the compiled RHS keeps its single
+signature (read-only arrays), :func:`forward_sensitivity` makes private writable copies
+of the four parameter arrays, hands the RHS read-only *views* of those copies inside a
+FlightParams, and hands the kernel the writable copies: the model's own arrays are never
+touched and nothing is recompiled.
+
+Cost of one pass with n_d directions and n_s RK4 steps: 4 n_s (1 + n_d) RHS evaluations
+one-sided, 4 n_s (1 + 2 n_d) central (a plain simulation costs 4 n_s).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ornithopter.errors import ModelError
+from ornithopter.sim.flight import N_BASE, FlightParams, _evaluate, _workspace
+
+__all__ = [
+    "TABLES",
+    "SensitivityPass",
+    "aux_sensitivity_k",
+    "forward_sensitivity",
+    "output_sensitivity",
+    "sensitivity_rk4_k",
+    "warm",
+]
+
+#: Parameter arrays a direction can perturb, by index: FlightParams.aero.r_coef (3 indices),
+#: .aero.p_tab (2), .drive (1), .servo (2). Table -1: an initial-state direction.
+TABLES = ("r_coef", "p_tab", "drive", "servo")
+
+#: Default relative step of the one-sided directional differences. sqrt(eps) ~ 1.5e-8
+#: would balance truncation against rounding if the RHS were accurate to eps |f|; its
+#: rounding is larger (sums of large cancelling multibody terms, a Cholesky solve), and on
+#: the default vehicle the error of the sensitivities against central differences of the
+#: whole simulator is smallest near 1e-7 (2.7e-7 relative, against 2e-6 at sqrt(eps)).
+STEP_ONE_SIDED = 1e-7
+#: Default relative step of the central directional differences (~ eps^(1/3)).
+STEP_CENTRAL = 2.0**-17
+
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
+
+@njit(**_OPTS)
+def _put(tab, idx, value, r_coef, p_tab, drive, servo):
+    """Write ``value`` into entry ``idx`` of parameter table ``tab`` (``TABLES``)."""
+    if tab == 0:
+        r_coef[idx[0], idx[1], idx[2]] = value
+    elif tab == 1:
+        p_tab[idx[0], idx[1]] = value
+    elif tab == 2:
+        drive[idx[0]] = value
+    elif tab == 3:
+        servo[idx[0], idx[1]] = value
+
+
+@njit(**_OPTS)
+def _directional(t, x, D, u, P, W, f0, kd, xp, fp, fm, tables, tab, idx, value, h, central,
+                 noaux):
+    """f(t, x) into f0 and the directional differences along (D_j, e_j) into kd (n_d, n_x).
+
+    Returns the number of RHS evaluations.
+    """
+    r_coef, p_tab, drive, servo = tables
+    nx = x.shape[0]
+    nd = D.shape[0]
+    _evaluate(t, x, u, P, W, f0, noaux)
+    for j in range(nd):
+        hj = h[j]
+        for i in range(nx):
+            xp[i] = x[i] + hj * D[j, i]
+        if tab[j] >= 0:
+            _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
+        _evaluate(t, xp, u, P, W, fp, noaux)
+        if central:
+            for i in range(nx):
+                xp[i] = x[i] - hj * D[j, i]
+            if tab[j] >= 0:
+                _put(tab[j], idx[j], value[j] - hj, r_coef, p_tab, drive, servo)
+            _evaluate(t, xp, u, P, W, fm, noaux)
+            for i in range(nx):
+                kd[j, i] = (fp[i] - fm[i]) / (2.0 * hj)
+        else:
+            for i in range(nx):
+                kd[j, i] = (fp[i] - f0[i]) / hj
+        if tab[j] >= 0:
+            _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
+    return 1 + nd * (2 if central else 1)
+
+
+@njit(**_OPTS)
+def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, value, h,
+                      central):
+    """RK4 of the state and its forward sensitivities in one compiled pass.
+
+    Parameters
+    ----------
+    x0 : (n_x,)
+        Initial state (unit quaternion).
+    S0 : (n_d, n_x)
+        Initial sensitivities, one row per direction.
+    t0, dt : float
+        Start time and step [s].
+    n_steps : int
+        Number of RK4 steps.
+    stride : int
+        Store every ``stride``-th step (``n_steps`` must be a multiple).
+    U : (2 n_steps + 1, n_u)
+        Inputs on the half-step grid (as :func:`~ornithopter.sim.flight.rk4_k`).
+    P : FlightParams
+        Packed parameters whose four ``TABLES`` arrays are read-only views of ``tables``.
+    tables : tuple of 4 arrays
+        Writable arrays aliasing P's r_coef, p_tab, drive, servo (perturbed in place).
+    tab : (n_d,) int64
+        Table of each direction's parameter (``TABLES`` index; -1 for an initial state).
+    idx : (n_d, 3) int64
+        Entry of the parameter in its table.
+    value : (n_d,)
+        The parameter's value (restored after each evaluation).
+    h : (n_d,)
+        Difference step of each direction [parameter units].
+    central : bool
+        Central instead of one-sided directional differences.
+
+    Returns
+    -------
+    X : (n_steps // stride + 1, n_x)
+    S : (n_steps // stride + 1, n_d, n_x)
+    ok : bool
+        False if the state or a sensitivity became non-finite (the rest is NaN).
+    n_rhs : int
+        RHS evaluations used.
+    """
+    nx = x0.shape[0]
+    nd = S0.shape[0]
+    n_out = n_steps // stride + 1
+    X = np.empty((n_out, nx))
+    S = np.empty((n_out, nd, nx))
+    x = x0.copy()
+    s = S0.copy()
+    X[0] = x
+    S[0] = s
+    xt = np.empty(nx)
+    Dt = np.empty((nd, nx))
+    k1, k2, k3, k4 = np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx)
+    d1, d2, d3, d4 = (np.empty((nd, nx)), np.empty((nd, nx)), np.empty((nd, nx)),
+                      np.empty((nd, nx)))
+    xp, fp, fm = np.empty(nx), np.empty(nx), np.empty(nx)
+    W = _workspace(P.tree.mass.shape[0])
+    noaux = np.empty(0)
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
+    n_rhs = 0
+    ok = True
+    for k in range(n_steps):
+        t = t0 + k * dt
+        n_rhs += _directional(t, x, s, U[2 * k], P, W, k1, d1, xp, fp, fm, tables, tab, idx,
+                              value, h, central, noaux)
+        for i in range(nx):
+            xt[i] = x[i] + h2 * k1[i]
+            for j in range(nd):
+                Dt[j, i] = s[j, i] + h2 * d1[j, i]
+        n_rhs += _directional(t + h2, xt, Dt, U[2 * k + 1], P, W, k2, d2, xp, fp, fm, tables,
+                              tab, idx, value, h, central, noaux)
+        for i in range(nx):
+            xt[i] = x[i] + h2 * k2[i]
+            for j in range(nd):
+                Dt[j, i] = s[j, i] + h2 * d2[j, i]
+        n_rhs += _directional(t + h2, xt, Dt, U[2 * k + 1], P, W, k3, d3, xp, fp, fm, tables,
+                              tab, idx, value, h, central, noaux)
+        for i in range(nx):
+            xt[i] = x[i] + dt * k3[i]
+            for j in range(nd):
+                Dt[j, i] = s[j, i] + dt * d3[j, i]
+        n_rhs += _directional(t + dt, xt, Dt, U[2 * k + 2], P, W, k4, d4, xp, fp, fm, tables,
+                              tab, idx, value, h, central, noaux)
+        finite = True
+        for i in range(nx):
+            x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not math.isfinite(x[i]):
+                finite = False
+            for j in range(nd):
+                s[j, i] += h6 * (d1[j, i] + 2.0 * d2[j, i] + 2.0 * d3[j, i] + d4[j, i])
+                if not math.isfinite(s[j, i]):
+                    finite = False
+        # renormalised quaternion q = q_raw / n and its derivative (I - q q^T) dq_raw / n
+        n = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+        for i in range(3, 7):
+            x[i] /= n
+        for j in range(nd):
+            dot = x[3] * s[j, 3] + x[4] * s[j, 4] + x[5] * s[j, 5] + x[6] * s[j, 6]
+            for i in range(3, 7):
+                s[j, i] = (s[j, i] - x[i] * dot) / n
+        if not finite:
+            r = (k + stride) // stride
+            X[r:] = np.nan
+            S[r:] = np.nan
+            ok = False
+            break
+        if (k + 1) % stride == 0:
+            r = (k + 1) // stride
+            X[r] = x
+            S[r] = s
+    return X, S, ok, n_rhs
+
+
+@njit(**_OPTS)
+def aux_sensitivity_k(T, X, S, U, P, tables, tab, idx, value, h, central):
+    """Auxiliary outputs (:func:`~ornithopter.sim.flight.flight_outputs_k`) at every row
+    and their directional derivatives along (S_j, e_j).
+
+    Returns aux (N, n_aux), daux (N, n_d, n_aux) and the number of evaluations.
+    """
+    r_coef, p_tab, drive, servo = tables
+    n, nx = X.shape
+    nd = S.shape[1]
+    m = 15 + P.tree.mass.shape[0] - 1
+    out = np.empty((n, m))
+    dout = np.empty((n, nd, m))
+    W = _workspace(P.tree.mass.shape[0])
+    xdot = np.empty(nx)
+    xp = np.empty(nx)
+    ap = np.empty(m)
+    am = np.empty(m)
+    n_eval = 0
+    for k in range(n):
+        _evaluate(T[k], X[k], U[k], P, W, xdot, out[k])
+        n_eval += 1
+        for j in range(nd):
+            hj = h[j]
+            for i in range(nx):
+                xp[i] = X[k, i] + hj * S[k, j, i]
+            if tab[j] >= 0:
+                _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
+            _evaluate(T[k], xp, U[k], P, W, xdot, ap)
+            n_eval += 1
+            if central:
+                for i in range(nx):
+                    xp[i] = X[k, i] - hj * S[k, j, i]
+                if tab[j] >= 0:
+                    _put(tab[j], idx[j], value[j] - hj, r_coef, p_tab, drive, servo)
+                _evaluate(T[k], xp, U[k], P, W, xdot, am)
+                n_eval += 1
+                for c in range(m):
+                    dout[k, j, c] = (ap[c] - am[c]) / (2.0 * hj)
+            else:
+                for c in range(m):
+                    dout[k, j, c] = (ap[c] - out[k, c]) / hj
+            if tab[j] >= 0:
+                _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
+    return out, dout, n_eval
+
+
+def _aliased(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A private writable copy of ``a`` and a view of it typed like ``a`` (read-only if a is)."""
+    rw = np.array(a, dtype=float, order="C")
+    view = rw.view()
+    view.setflags(write=bool(a.flags.writeable))
+    return rw, view
+
+
+class SensitivityPass(NamedTuple):
+    """Result of :func:`forward_sensitivity` (hand it to :func:`output_sensitivity`).
+
+    Attributes
+    ----------
+    X : (n_rows, n_x)
+        States at the stored steps.
+    S : (n_rows, n_d, n_x)
+        Sensitivities, S[k, j] = dx_k / dp_j (parameters first, then initial states).
+    ok : bool
+        False if the flight or a sensitivity became non-finite.
+    n_rhs : int
+        RHS evaluations of the pass.
+    params, tables, tab, idx, value, h, central
+        The aliased parameters and the direction map the pass used.
+    """
+
+    X: np.ndarray
+    S: np.ndarray
+    ok: bool
+    n_rhs: int
+    params: FlightParams
+    tables: tuple
+    tab: np.ndarray
+    idx: np.ndarray
+    value: np.ndarray
+    h: np.ndarray
+    central: bool
+
+
+def _direction_map(slots: Sequence[tuple[str, tuple[int, ...]]],
+                   tables: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = len(slots)
+    tab = np.empty(n, dtype=np.int64)
+    idx = np.zeros((n, 3), dtype=np.int64)
+    value = np.empty(n)
+    for j, (name, index) in enumerate(slots):
+        if name not in TABLES:
+            raise ModelError(f"unknown parameter table {name!r} (known: {TABLES})")
+        t = TABLES.index(name)
+        arr = tables[t]
+        if len(index) != arr.ndim:
+            raise ModelError(f"table {name!r} needs {arr.ndim} indices, got {index}")
+        for d, (i, size) in enumerate(zip(index, arr.shape)):
+            if not 0 <= int(i) < size:
+                raise ModelError(f"index {index} is outside table {name!r} of shape {arr.shape}")
+            idx[j, d] = int(i)
+        tab[j] = t
+        value[j] = arr[tuple(int(i) for i in index)]
+    return tab, idx, value
+
+
+def forward_sensitivity(
+    params: FlightParams,
+    x0: np.ndarray,
+    t0: float,
+    dt: float,
+    n_steps: int,
+    U: np.ndarray,
+    slots: Sequence[tuple[str, tuple[int, ...]]],
+    *,
+    initial_state: bool = False,
+    central: bool = False,
+    rel_step: float | None = None,
+    typical: np.ndarray | None = None,
+    stride: int = 1,
+) -> SensitivityPass:
+    """Integrate the flight model and its forward sensitivities (one compiled pass).
+
+    Parameters
+    ----------
+    params : FlightParams
+        Packed parameters (never modified; the parameter arrays are copied).
+    x0 : (n_x,)
+        Initial state; its quaternion is normalised (and that normalisation differentiated
+        for the initial-state directions).
+    t0, dt : float
+        Start time and RK4 step [s].
+    n_steps : int
+        Number of steps.
+    U : (2 n_steps + 1, n_u)
+        Inputs on the half-step grid.
+    slots : sequence of (table, index)
+        The parameters: ``table`` one of ``TABLES``, ``index`` the entry.
+    initial_state : bool, default False
+        Also the sensitivities to each entry of ``x0`` (n_x more directions, after the
+        parameters).
+    central : bool, default False
+        Central directional differences (twice the RHS evaluations, error O(h^2)).
+    rel_step : float, optional
+        Relative step h_j = rel_step * max(|theta_j|, typical_j) (default
+        ``STEP_ONE_SIDED`` one-sided, ``STEP_CENTRAL`` central); initial-state directions
+        use max(|x0_i|, 1).
+    typical : (n_p,), optional
+        Typical magnitudes of the parameters (default 1), the step's floor.
+    stride : int, default 1
+        Keep every ``stride``-th step (``n_steps`` must be a multiple).
+
+    Returns
+    -------
+    SensitivityPass
+        ``X`` (n_steps // stride + 1, n_x), ``S`` (same rows, n_d, n_x) with
+        S[k, j] = dx_k / dp_j, ``ok``, ``n_rhs`` (RHS evaluations).
+
+    Raises
+    ------
+    ModelError
+        Bad shapes, unknown tables or indices.
+    """
+    x = np.array(x0, dtype=float).ravel()
+    nx = x.size
+    if nx < N_BASE or not np.all(np.isfinite(x)):
+        raise ModelError(f"x0 must be a finite flight state, got shape {x.shape}")
+    nq = float(np.linalg.norm(x[3:7]))
+    if nq < 1e-9:
+        raise ModelError("the attitude quaternion of x0 is zero")
+    n_steps = int(n_steps)
+    stride = int(stride)
+    if n_steps < 0 or stride < 1 or n_steps % stride:
+        raise ModelError(f"n_steps ({n_steps}) must be a non-negative multiple of stride")
+    U = np.ascontiguousarray(U, dtype=float)
+    if U.ndim != 2 or U.shape[0] != 2 * n_steps + 1:
+        raise ModelError(f"U must have 2 n_steps + 1 = {2 * n_steps + 1} rows, got {U.shape}")
+    A = params.aero
+    (rc, rc_v), (pt, pt_v), (dr, dr_v), (sv, sv_v) = (
+        _aliased(A.r_coef), _aliased(A.p_tab), _aliased(params.drive), _aliased(params.servo))
+    P = params._replace(aero=A._replace(r_coef=rc_v, p_tab=pt_v), drive=dr_v, servo=sv_v)
+    tables = (rc, pt, dr, sv)
+    tab, idx, value = _direction_map(slots, tables)
+    n_p = tab.size
+    if rel_step is None:
+        rel_step = STEP_CENTRAL if central else STEP_ONE_SIDED
+    if not (0.0 < rel_step < 1.0):
+        raise ModelError(f"rel_step must lie in (0, 1), got {rel_step}")
+    typ = np.ones(n_p) if typical is None else np.broadcast_to(
+        np.asarray(typical, dtype=float), (n_p,))
+    h = rel_step * np.maximum(np.abs(value), typ)
+    S0 = np.zeros((n_p, nx))
+    if initial_state:
+        q = x[3:7] / nq
+        Jq = (np.eye(4) - np.outer(q, q)) / nq  # d(q / |q|)/dq
+        Sx = np.eye(nx)
+        Sx[3:7, 3:7] = Jq
+        S0 = np.vstack([S0, Sx.T])  # row i: d x(t0) / d x0_i
+        tab = np.concatenate([tab, np.full(nx, -1, dtype=np.int64)])
+        idx = np.vstack([idx, np.zeros((nx, 3), dtype=np.int64)])
+        value = np.concatenate([value, np.zeros(nx)])
+        h = np.concatenate([h, rel_step * np.maximum(np.abs(x), 1.0)])
+    x[3:7] /= nq
+    X, S, ok, n_rhs = sensitivity_rk4_k(x, np.ascontiguousarray(S0), float(t0), float(dt),
+                                        n_steps, stride, U, P, tables, tab, idx, value, h,
+                                        bool(central))
+    return SensitivityPass(X, S, bool(ok), int(n_rhs), P, tables, tab, idx, value, h,
+                           bool(central))
+
+
+def output_sensitivity(sp: SensitivityPass, T: np.ndarray,
+                       U: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Auxiliary outputs at the stored rows of a pass and their sensitivities.
+
+    Parameters
+    ----------
+    sp : SensitivityPass
+        From :func:`forward_sensitivity`.
+    T : (N,)
+        Times of the stored rows [s].
+    U : (N, n_u)
+        Inputs at those rows.
+
+    Returns
+    -------
+    aux : (N, n_aux)
+        :func:`~ornithopter.sim.flight.outputs_k` (``AUX_NAMES`` then joint torques).
+    daux : (N, n_d, n_aux)
+        Their derivatives along each direction of the pass.
+    n_eval : int
+        Evaluations of the model function used.
+    """
+    return aux_sensitivity_k(np.ascontiguousarray(T, dtype=float), sp.X, sp.S,
+                             np.ascontiguousarray(U, dtype=float), sp.params, sp.tables,
+                             sp.tab, sp.idx, sp.value, sp.h, sp.central)
+
+
+def warm() -> None:
+    """Compile the sensitivity kernels (one-sided and central, with the auxiliary outputs)."""
+    from ornithopter.sim.flight import FlightModel
+
+    model = FlightModel()
+    x = model.initial_state()
+    u = np.array([model.throttle_for_frequency(model.vehicle.stroke.frequency), 0.0, 0.0])
+    U = np.tile(u, (3, 1))
+    for central in (False, True):
+        sp = forward_sensitivity(model.params, x, 0.0, 1e-3, 1, U, [("drive", (2,))],
+                                 central=central)
+        output_sensitivity(sp, np.zeros(2), U[:2])
