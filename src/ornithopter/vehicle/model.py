@@ -46,6 +46,24 @@ def _frozen_mapping(value: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return MappingProxyType(dict(value or {}))
 
 
+class _FrozenParams:
+    """Stores the ``params`` field of a frozen dataclass as a read-only mapping."""
+
+    params: Mapping[str, Any]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _frozen_mapping(self.params))
+
+
+@dataclass(frozen=True)
+class _Part(_FrozenParams):
+    """An attached part described by ``name``, ``kind`` and read-only ``params``."""
+
+    name: str
+    kind: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
 @dataclass(frozen=True)
 class Joint:
     """A revolute joint (hinge) connecting a body to its parent.
@@ -168,7 +186,7 @@ class Stroke:
 
 
 @dataclass(frozen=True)
-class Surface:
+class Surface(_FrozenParams):
     """An aerodynamic surface attached to a body (its model is chosen by ``kind``).
 
     Parameters
@@ -188,12 +206,9 @@ class Surface:
     kind: str
     params: Mapping[str, Any] = field(default_factory=dict)
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "params", _frozen_mapping(self.params))
-
 
 @dataclass(frozen=True)
-class Actuator:
+class Actuator(_Part):
     """An actuator (flapping drive, servo): ``kind`` and read-only ``params``.
 
     Attributes
@@ -206,16 +221,9 @@ class Actuator:
         Its parameters from the file (read-only; units in the file's comments).
     """
 
-    name: str
-    kind: str
-    params: Mapping[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "params", _frozen_mapping(self.params))
-
 
 @dataclass(frozen=True)
-class Sensor:
+class Sensor(_Part):
     """A sensor (IMU, magnetometer, wing angle): ``kind`` and read-only ``params``.
 
     Attributes
@@ -227,13 +235,6 @@ class Sensor:
     params : mapping
         Its parameters from the file (read-only).
     """
-
-    name: str
-    kind: str
-    params: Mapping[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "params", _frozen_mapping(self.params))
 
 
 @dataclass(frozen=True)
