@@ -57,6 +57,7 @@ __all__ = [
     "AeroLoads",
     "AeroModel",
     "AeroTables",
+    "aero_wrenches_add_k",
     "aero_wrenches_k",
     "build_aero",
     "validate_surfaces",
@@ -129,16 +130,30 @@ def aero_wrenches_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray, r
     """
     n_b = body_vel.shape[0]
     out = np.zeros((n_b, 6))
+    aero_wrenches_add_k(tab, body_vel, wind_b, rho, phase, wing_angle, wing_rate, out)
+    return out
+
+
+@njit(cache=True)
+def aero_wrenches_add_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray,
+                        rho: float, phase: float, wing_angle: float, wing_rate: float,
+                        out: np.ndarray) -> None:
+    """:func:`aero_wrenches_k` added into the caller's ``out`` (n_b, 6) [N, N m].
+
+    ``tab``, ``body_vel`` (n_b, 6) [m/s, rad/s], ``wind_b`` (n_b, 3) [m/s], ``rho``
+    [kg/m^3], ``phase`` [-], ``wing_angle`` [rad] and ``wing_rate`` [rad/s] as in
+    :func:`aero_wrenches_k`. Allocation-free unless a regression surface is active (its
+    loads are a small table).
+    """
     strip_wrenches_add_k(tab.s_body, tab.s_tab, body_vel, wind_b, rho, phase, out)
     plate_wrenches_add_k(tab.p_body, tab.p_tab, body_vel, wind_b, rho, out)
     if tab.r_geo.shape[0] == 0:
-        return out
+        return
     r = regression_loads_k(tab.r_body, tab.r_geo, tab.r_exp, tab.r_coef, tab.r_nterm,
                            body_vel, wind_b, rho, wing_angle, wing_rate)
     for k in range(r.shape[0]):
         for i in range(6):
             out[tab.r_body[k], i] += r[k, i]
-    return out
 
 
 @dataclass(frozen=True)

@@ -47,11 +47,34 @@ __all__ = [
     "dryden_parameters",
     "dryden_psd",
     "dryden_turbulence",
+    "wind_at3_k",
     "wind_at_k",
 ]
 
 FT = 0.3048  # [m]
 KNOT = 0.514444  # [m/s]
+
+
+@njit(cache=True, inline="always")
+def wind_at3_k(t0: float, dt: float, values: np.ndarray, t: float) -> tuple[float, float, float]:
+    """:func:`wind_at_k` returning the three NED components [m/s] as scalars (no allocation).
+
+    ``t0`` [s] and ``dt`` [s]: first time and spacing of the table ``values`` (n, 3)
+    [m/s]; ``t`` [s]: the time asked for.
+    """
+    n = values.shape[0]
+    if n == 1:
+        return values[0, 0], values[0, 1], values[0, 2]
+    x = (t - t0) / dt
+    if x <= 0.0:
+        return values[0, 0], values[0, 1], values[0, 2]
+    if x >= n - 1:
+        return values[n - 1, 0], values[n - 1, 1], values[n - 1, 2]
+    k = int(x)  # x > 0 here, so truncation is the floor
+    f = x - k
+    g = 1.0 - f
+    return (g * values[k, 0] + f * values[k + 1, 0], g * values[k, 1] + f * values[k + 1, 1],
+            g * values[k, 2] + f * values[k + 1, 2])
 
 
 @njit(cache=True)
@@ -61,22 +84,8 @@ def wind_at_k(t0: float, dt: float, values: np.ndarray, t: float) -> np.ndarray:
     ``values`` (n, 3) NED wind [m/s] at ``t0 + k dt``; held constant outside the grid,
     and a single row means a constant wind.
     """
-    n = values.shape[0]
     out = np.empty(3)
-    if n == 1:
-        out[:] = values[0]
-        return out
-    x = (t - t0) / dt
-    if x <= 0.0:
-        out[:] = values[0]
-        return out
-    if x >= n - 1:
-        out[:] = values[n - 1]
-        return out
-    k = int(x)  # x > 0 here, so truncation is the floor
-    f = x - k
-    for i in range(3):
-        out[i] = (1.0 - f) * values[k, i] + f * values[k + 1, i]
+    out[0], out[1], out[2] = wind_at3_k(t0, dt, values, t)
     return out
 
 

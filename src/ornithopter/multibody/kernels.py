@@ -321,16 +321,16 @@ def jacobian_derivatives_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-def _crba_py(tree, E, M, cm, ch, cI):
-    """Mass matrix by the composite-rigid-body algorithm (Featherstone 2008, ch. 6 and 9).
+def _composite_py(tree, E, M, cm, ch, cI):
+    """First half of the CRBA: composite inertias and the fuselage block M[0:6, 0:6].
 
     Composite inertias are carried as (mass, first moment h, inertia about the frame
     origin) and shifted with the rigid-body inertia transform of Featherstone (2008, ch. 2),
     ``I_B = I_A - (h x d x + d x h x) - m d x d x`` for the origin moved by ``d``, which
-    stays valid for massless links.
+    stays valid for massless links. With prescribed joints this block is all the fuselage
+    rows need (the coupling enters through the RNEA with the joint accelerations).
     """
     nb = tree.mass.shape[0]
-    nv = nb + 5
     for i in range(nb):
         cm[i] = tree.mass[i]
         for x in range(3):
@@ -385,6 +385,16 @@ def _crba_py(tree, E, M, cm, ch, cI):
     for x in range(3):
         for y in range(3):
             M[3 + y, x] = M[x, 3 + y]
+
+
+_composite_i = njit(inline="always", **_OPTS)(_composite_py)
+
+
+def _crba_joints_py(tree, E, M, ch, cI):
+    """Second half of the CRBA: the joint rows and columns of M, from the composite
+    inertias ``ch``, ``cI`` of :func:`_composite_py` (Featherstone 2008, ch. 6)."""
+    nb = tree.mass.shape[0]
+    nv = nb + 5
     for i in range(1, nb):
         k = 5 + i
         for c in range(6, nv):
@@ -421,6 +431,16 @@ def _crba_py(tree, E, M, cm, ch, cI):
         M[k, 5] = n2
 
 
+_crba_joints_i = njit(inline="always", **_OPTS)(_crba_joints_py)
+
+
+def _crba_py(tree, E, M, cm, ch, cI):
+    """Mass matrix by the composite-rigid-body algorithm (Featherstone 2008, ch. 6 and 9):
+    :func:`_composite_py` then :func:`_crba_joints_py`."""
+    _composite_i(tree, E, M, cm, ch, cI)
+    _crba_joints_i(tree, E, M, ch, cI)
+
+
 _crba = njit(**_OPTS)(_crba_py)
 _crba_i = njit(inline="always", **_OPTS)(_crba_py)
 
@@ -442,18 +462,21 @@ def mass_matrix_k(tree, theta):
 # ----------------------------------------------------------------------------------------
 
 
-def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
+def _rnea_core_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out, v_known):
     """Inverse dynamics: out = M vd + C(v) v + grav * g (Featherstone 2008, ch. 5 and 9).
 
     ``vd`` holds the quasi-acceleration (fuselage spatial acceleration in body coordinates
     and joint accelerations); ``grav`` is 1.0 to include gravity, 0.0 to leave it out;
-    ``q0..q3`` is the attitude quaternion q_nb (need not be unit).
+    ``q0..q3`` is the attitude quaternion q_nb (need not be unit). With ``v_known`` the
+    body twists ``V`` already hold :func:`_velocities` of ``v`` (the same arithmetic as the
+    forward pass here, which then skips them).
     """
     nb = tree.mass.shape[0]
     # gravity in fuselage axes: g_b = C_nb^T [0, 0, g] = g * (third row of C_nb)
     inv = grav * tree.gravity / (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     for x in range(6):
-        V[0, x] = v[x]
+        if not v_known:
+            V[0, x] = v[x]
         A[0, x] = vd[x]
     A[0, 0] -= 2.0 * (q1 * q3 - q0 * q2) * inv
     A[0, 1] -= 2.0 * (q2 * q3 + q0 * q1) * inv
@@ -461,14 +484,15 @@ def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
     for i in range(nb):
         if i > 0:
             p = tree.parent[i]
-            _mx_rows(E, tree.r, i, V, p, V, i)
             _mx_rows(E, tree.r, i, A, p, A, i)
             qd = v[5 + i]
             qdd = vd[5 + i]
             s0, s1, s2 = tree.s[i, 0], tree.s[i, 1], tree.s[i, 2]
-            V[i, 3] += s0 * qd
-            V[i, 4] += s1 * qd
-            V[i, 5] += s2 * qd
+            if not v_known:
+                _mx_rows(E, tree.r, i, V, p, V, i)
+                V[i, 3] += s0 * qd
+                V[i, 4] += s1 * qd
+                V[i, 5] += s2 * qd
             # a_i = X a_p + S qdd + V_i x (S qd)
             c0, c1, c2 = _cross(V[i, 0], V[i, 1], V[i, 2], s0, s1, s2)
             d0, d1, d2 = _cross(V[i, 3], V[i, 4], V[i, 5], s0, s1, s2)
@@ -518,6 +542,14 @@ def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
         _fx_add_rows(E, tree.r, i, F, i, F, tree.parent[i])
     for x in range(6):
         out[x] = F[0, x]
+
+
+_rnea_core_i = njit(inline="always", **_OPTS)(_rnea_core_py)
+
+
+def _rnea_py(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out):
+    """:func:`_rnea_core_py` computing the body twists ``V`` itself."""
+    _rnea_core_i(tree, E, q0, q1, q2, q3, v, vd, grav, V, A, F, out, False)
 
 
 _rnea = njit(**_OPTS)(_rnea_py)

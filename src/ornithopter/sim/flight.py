@@ -44,22 +44,24 @@ from ornithopter.aero.atmosphere import isa_density_k
 from ornithopter.aero.model import (
     AeroModel,
     AeroTables,
-    aero_wrenches_k,
+    aero_wrenches_add_k,
     build_aero,
 )
-from ornithopter.aero.wind import WindField, wind_at_k
+from ornithopter.aero.wind import WindField, wind_at3_k
 from ornithopter.errors import ModelError
 from ornithopter.multibody import MultibodySystem
 from ornithopter.multibody.kernels import (
     Tree,
     _cholesky_solve_i,
-    _crba_i,
+    _composite_i,
+    _crba_joints_i,
     _fx_add_rows,
     _joint_rotations_i,
-    _rnea_i,
+    _rnea_core_i,
     _velocities,
 )
 from ornithopter.sensors import validate_sensors
+from ornithopter.sim._borrow import borrow, keep_alive
 from ornithopter.vehicle import Vehicle, load_vehicle
 
 __all__ = [
@@ -144,26 +146,91 @@ _OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp",
 
 @njit(**_OPTS)
 def _workspace(nb: int):
-    """Scratch arrays of one RHS evaluation (allocated once per integration, never shared)."""
+    """Scratch arrays of one RHS evaluation, carved out of one allocation (allocated once
+    per integration, never shared between threads)."""
     nv = nb + 5
     nj = nb - 1
-    return (np.empty((nb, 3, 3)), np.empty((nv, nv)), np.empty(nb), np.empty((nb, 3)),
-            np.empty((nb, 3, 3)), np.empty((nb, 6)), np.empty((nb, 6)), np.empty((nb, 6)),
-            np.empty(nv), np.empty(6), np.empty(nv), np.empty(nv), np.empty(nj),
-            np.empty(nj), np.empty(nv), np.empty((nb, 6)), np.zeros((nb, 3)),
-            np.empty((3, 3)), np.empty(nv))
+    buf = np.empty(9 * nb + nv * nv + nb + 3 * nb + 9 * nb + 4 * 6 * nb + 3 * nb + 9
+                   + 5 * nv + 6 + 2 * nj)
+    o = 0
+    E = buf[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    M = buf[o:o + nv * nv].reshape((nv, nv))
+    o += nv * nv
+    cm = buf[o:o + nb]
+    o += nb
+    ch = buf[o:o + 3 * nb].reshape((nb, 3))
+    o += 3 * nb
+    cI = buf[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    V = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    A = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    F = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    Fw = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    wind_b = buf[o:o + 3 * nb].reshape((nb, 3))
+    o += 3 * nb
+    C = buf[o:o + 9].reshape((3, 3))
+    o += 9
+    b = buf[o:o + nv]
+    o += nv
+    invd = buf[o:o + nv]
+    o += nv
+    vd = buf[o:o + nv]
+    o += nv
+    v = buf[o:o + nv]
+    o += nv
+    ext = buf[o:o + nv]
+    o += nv
+    rhs = buf[o:o + 6]
+    o += 6
+    theta = buf[o:o + nj]
+    o += nj
+    thd = buf[o:o + nj]
+    return E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext
 
 
 @njit(**_OPTS)
-def _evaluate(t, x, u, P, W, xdot, aux):
+def _borrowed(P, W):
+    """``P`` and the workspace ``W`` as borrowed views (:mod:`ornithopter.sim._borrow`).
+
+    Inside the integration loops this removes the atomic reference counting of the ~50
+    arrays each evaluation touches. The caller keeps ``P`` and ``W`` alive while the views
+    are in use.
+    """
+    t = P.tree
+    tree = Tree(borrow(t.parent), borrow(t.r), borrow(t.a), borrow(t.s), borrow(t.E0),
+                borrow(t.E1), borrow(t.E2), borrow(t.mass), borrow(t.com), borrow(t.h),
+                borrow(t.Ic), borrow(t.Io), borrow(t.stiffness), borrow(t.damping),
+                t.gravity)
+    a = P.aero
+    aero = AeroTables(borrow(a.s_body), borrow(a.s_tab), borrow(a.p_body), borrow(a.p_tab),
+                      borrow(a.r_body), borrow(a.r_geo), borrow(a.r_exp), borrow(a.r_coef),
+                      borrow(a.r_nterm))
+    Pb = FlightParams(tree, aero, borrow(P.drive), P.wave_mean, borrow(P.wave_a),
+                      borrow(P.wave_b), borrow(P.servo), borrow(P.servo_joint),
+                      borrow(P.wing_joints), P.density, P.wind_t0, P.wind_dt, borrow(P.wind))
+    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext = W
+    Wb = (borrow(E), borrow(M), borrow(cm), borrow(ch), borrow(cI), borrow(V), borrow(A),
+          borrow(F), borrow(b), borrow(rhs), borrow(invd), borrow(vd), borrow(theta),
+          borrow(thd), borrow(v), borrow(Fw), borrow(wind_b), borrow(C), borrow(ext))
+    return Pb, Wb
+
+
+def _evaluate_py(t, x, u, P, W, xdot, aux):
     """Shared body of the RHS and the output function (fills xdot and aux).
 
     One pass: actuators -> prescribed joint motion -> joint rotations (once) -> body twists
-    -> aerodynamic wrenches -> their generalized force (force transforms tip to root) ->
-    composite-rigid-body M and recursive Newton-Euler bias -> fuselage rows solved by
-    Cholesky -> joint torques and kinematics. The multibody steps are the kernels of
+    (once, reused by the RNEA) -> aerodynamic wrenches -> their generalized force (force
+    transforms tip to root) -> composite inertias (the fuselage block M_bb of the CRBA) and
+    the recursive Newton-Euler bias with the prescribed joint accelerations -> fuselage rows
+    solved by Cholesky -> kinematics. The joint rows of M and the joint torques are only
+    formed when ``aux`` is requested. The multibody steps are the kernels of
     :mod:`ornithopter.multibody.kernels` (Featherstone 2008, ch. 5-6, 9), called with the
-    workspace ``W`` so the evaluation allocates nothing but the aerodynamic wrench table.
+    workspace ``W``; nothing is allocated (unless a regression surface is active).
     """
     E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext = W
     tree = P.tree
@@ -207,22 +274,18 @@ def _evaluate(t, x, u, P, W, xdot, aux):
     _joint_rotations_i(tree, theta, 0, E)
     _velocities(tree, E, v, V)
     # wind in each body's axes (skipped in still air)
-    wind = wind_at_k(P.wind_t0, P.wind_dt, P.wind, t)
-    still = wind[0] == 0.0 and wind[1] == 0.0 and wind[2] == 0.0
+    w0, w1, w2 = wind_at3_k(P.wind_t0, P.wind_dt, P.wind, t)
     _dcm_nb(q0, q1, q2, q3, C)
-    if still:
+    if w0 == 0.0 and w1 == 0.0 and w2 == 0.0:
         for i in range(nb):
             wind_b[i, 0] = 0.0
             wind_b[i, 1] = 0.0
             wind_b[i, 2] = 0.0
     else:
-        wb0 = C[0, 0] * wind[0] + C[1, 0] * wind[1] + C[2, 0] * wind[2]
-        wb1 = C[0, 1] * wind[0] + C[1, 1] * wind[1] + C[2, 1] * wind[2]
-        wb2 = C[0, 2] * wind[0] + C[1, 2] * wind[1] + C[2, 2] * wind[2]
         # the wind in body i's axes: E_i (E_p (... E_1 w_b)) down the tree
-        wind_b[0, 0] = wb0
-        wind_b[0, 1] = wb1
-        wind_b[0, 2] = wb2
+        wind_b[0, 0] = C[0, 0] * w0 + C[1, 0] * w1 + C[2, 0] * w2
+        wind_b[0, 1] = C[0, 1] * w0 + C[1, 1] * w1 + C[2, 1] * w2
+        wind_b[0, 2] = C[0, 2] * w0 + C[1, 2] * w1 + C[2, 2] * w2
         for i in range(1, nb):
             p = tree.parent[i]
             for r_ in range(3):
@@ -230,19 +293,19 @@ def _evaluate(t, x, u, P, W, xdot, aux):
                                  + E[i, r_, 2] * wind_b[p, 2])
     rho = P.density if P.density >= 0.0 else isa_density_k(-x[2])
     phase = phi - math.floor(phi)
-    wrench = aero_wrenches_k(P.aero, V, wind_b, rho, phase, wa, wr_)
-    # generalized aerodynamic force sum_b J_b^T w_b (force transforms, tip to root)
     for i in range(nb):
         for c in range(6):
-            Fw[i, c] = wrench[i, c]
+            Fw[i, c] = 0.0
+    aero_wrenches_add_k(P.aero, V, wind_b, rho, phase, wa, wr_, Fw)
+    # generalized aerodynamic force sum_b J_b^T w_b (force transforms, tip to root)
     for i in range(nb - 1, 0, -1):
         ext[5 + i] = tree.s[i, 0] * Fw[i, 3] + tree.s[i, 1] * Fw[i, 4] + tree.s[i, 2] * Fw[i, 5]
         _fx_add_rows(E, tree.r, i, Fw, i, Fw, tree.parent[i])
     for c in range(6):
         ext[c] = Fw[0, c]
     # prescribed dynamics: M_bb a = ext_b - (M [0; theta_dd] + C v + g)_b
-    _crba_i(tree, E, M, cm, ch, cI)
-    _rnea_i(tree, E, q0, q1, q2, q3, v, vd, 1.0, V, A, F, b)
+    _composite_i(tree, E, M, cm, ch, cI)
+    _rnea_core_i(tree, E, q0, q1, q2, q3, v, vd, 1.0, V, A, F, b, True)
     for c in range(6):
         rhs[c] = ext[c] - b[c]
     ok = _cholesky_solve_i(M, rhs, 6, xdot[7:13], invd)
@@ -265,7 +328,9 @@ def _evaluate(t, x, u, P, W, xdot, aux):
         aux[12] = wa
         aux[13] = wr_
         aux[14] = rho
-        # joint torques the actuators supply (springs and dampers included)
+        # joint torques the actuators supply (springs and dampers included); the joint
+        # rows M_jb of the mass matrix are only needed here
+        _crba_joints_i(tree, E, M, ch, cI)
         for k in range(nj):
             tq = b[6 + k] - ext[6 + k] + tree.stiffness[k] * theta[k] \
                 + tree.damping[k] * v[6 + k]
@@ -274,12 +339,18 @@ def _evaluate(t, x, u, P, W, xdot, aux):
             aux[15 + k] = tq
 
 
+_evaluate = njit(**_OPTS)(_evaluate_py)
+_evaluate_i = njit(inline="always", **_OPTS)(_evaluate_py)
+
+
 @njit(**_OPTS)
 def flight_rhs_k(t, x, u, P):
     """State derivative x_dot (n_x,) of the flight model; arguments ``(t, x, u, params)``."""
     xdot = np.empty(x.shape[0])
-    W = _workspace(P.tree.mass.shape[0])
-    _evaluate(t, x, u, P, W, xdot, np.empty(0))
+    W0 = _workspace(P.tree.mass.shape[0])
+    Pb, W = _borrowed(P, W0)
+    _evaluate(t, borrow(x), borrow(u), Pb, W, borrow(xdot), np.empty(0))
+    keep_alive(W0)
     return xdot
 
 
@@ -288,8 +359,11 @@ def flight_outputs_k(t, x, u, P):
     """Auxiliary outputs (``AUX_NAMES`` then the joint torques [N m]) at one instant."""
     xdot = np.empty(x.shape[0])
     aux = np.empty(15 + P.tree.mass.shape[0] - 1)
-    W = _workspace(P.tree.mass.shape[0])
-    _evaluate(t, x, u, P, W, xdot, aux)
+    W0 = _workspace(P.tree.mass.shape[0])
+    Pb, W = _borrowed(P, W0)
+    _evaluate(t, borrow(x), borrow(u), Pb, W, borrow(xdot), borrow(aux))
+    keep_alive(W0)
+    keep_alive(xdot)
     return aux
 
 
@@ -305,29 +379,43 @@ def rk4_k(x0, t0, dt, n_steps, U, P):
     nx = x0.shape[0]
     X = np.empty((n_steps + 1, nx))
     X[0] = x0
-    x = x0.copy()
-    xt = np.empty(nx)
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    W = _workspace(P.tree.mass.shape[0])
-    noaux = np.empty(0)
+    # the loop works on borrowed views (no reference counting); their owners stay alive
+    # until keep_alive below
+    own = np.empty((6, nx))
+    W0 = _workspace(P.tree.mass.shape[0])
+    noaux0 = np.empty(0)
+    Pb, W = _borrowed(P, W0)
+    S = borrow(own)
+    Ub = borrow(U)
+    noaux = borrow(noaux0)
+    x, xt, k1, k2, k3, k4 = S[0], S[1], S[2], S[3], S[4], S[5]
+    K = S[2:6]
+    for i in range(nx):
+        x[i] = x0[i]
     ok = True
     h2 = 0.5 * dt
     h6 = dt / 6.0
     for k in range(n_steps):
         t = t0 + k * dt
-        _evaluate(t, x, U[2 * k], P, W, k1, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + h2 * k1[i]
-        _evaluate(t + h2, xt, U[2 * k + 1], P, W, k2, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + h2 * k2[i]
-        _evaluate(t + h2, xt, U[2 * k + 1], P, W, k3, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + dt * k3[i]
-        _evaluate(t + dt, xt, U[2 * k + 2], P, W, k4, noaux)
+        # the four stages share one (inlined) evaluation site
+        for st in range(4):
+            if st == 0:
+                for i in range(nx):
+                    xt[i] = x[i]
+                ts = t
+                row = 2 * k
+            elif st == 3:
+                for i in range(nx):
+                    xt[i] = x[i] + dt * k3[i]
+                ts = t + dt
+                row = 2 * k + 2
+            else:
+                kp = K[st - 1]
+                for i in range(nx):
+                    xt[i] = x[i] + h2 * kp[i]
+                ts = t + h2
+                row = 2 * k + 1
+            _evaluate_i(ts, xt, Ub[row], Pb, W, K[st], noaux)
         finite = True
         for i in range(nx):
             x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -340,7 +428,11 @@ def rk4_k(x0, t0, dt, n_steps, U, P):
             X[k + 1:] = np.nan
             ok = False
             break
-        X[k + 1] = x
+        for i in range(nx):
+            X[k + 1, i] = x[i]
+    keep_alive(W0)
+    keep_alive(own)
+    keep_alive(noaux0)
     return X, ok
 
 
@@ -350,10 +442,17 @@ def outputs_k(T, X, U, P):
     n = X.shape[0]
     m = 15 + P.tree.mass.shape[0] - 1
     out = np.empty((n, m))
-    W = _workspace(P.tree.mass.shape[0])
-    xdot = np.empty(X.shape[1])
+    W0 = _workspace(P.tree.mass.shape[0])
+    xdot0 = np.empty(X.shape[1])
+    Pb, W = _borrowed(P, W0)
+    xdot = borrow(xdot0)
+    Xb = borrow(X)
+    Ub = borrow(U)
+    ob = borrow(out)
     for k in range(n):
-        _evaluate(T[k], X[k], U[k], P, W, xdot, out[k])
+        _evaluate(T[k], Xb[k], Ub[k], Pb, W, xdot, ob[k])
+    keep_alive(W0)
+    keep_alive(xdot0)
     return out
 
 
