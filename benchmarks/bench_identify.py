@@ -5,16 +5,24 @@ Ten parameters of the default vehicle flown with its identified-tail surface
 tail-polynomial coefficients (three of them 0 in the file) and the tail-pitch servo's natural
 frequency and damping ratio. A 20 s, 200 Hz record (an elevator multisine) is simulated by
 the compiled flight model at the file's values with seeded white noise on u, w, q, theta
-and tail_pitch. Both estimators start from the same perturbed values:
+and tail_pitch. Every estimator starts from the same perturbed values:
 
-- ``orn.sysid.output_error`` (Gauss–Newton, central-difference sensitivities on the
-  compiled simulator, noise covariance re-estimated);
-- ``scipy.optimize.least_squares`` (trust region, 2-point finite-difference Jacobian) on
-  the same residuals weighted by the output-error estimate's final R^-1/2, the problem
-  output error solves at its fixed point.
+- ``orn.sysid.output_error`` (Gauss–Newton, noise covariance re-estimated) with the flight
+  model's forward sensitivity equations (:mod:`ornithopter.sim.sensitivity`, one-sided
+  directional differences: one augmented pass of 1 + n_p RHS evaluations per stage per
+  iteration), and for reference with central-JVP sensitivities and with the estimator's
+  central differences of whole simulations (2 n_p + 1 runs per iteration);
+- ``scipy.optimize.least_squares`` (trust region, 2-point and 3-point finite-difference
+  Jacobians, tight tolerances) on the same residuals weighted by the output-error
+  estimate's final R^-1/2 -- the problem output error solves at its fixed point -- and,
+  to separate the optimiser from its Jacobian, with the central-JVP sensitivities as
+  ``jac``.
 
-Reported: wall time, number of full 20 s simulations, and the largest difference of the
-estimates relative to the Cramér–Rao bounds and to the values.
+Reported: wall time, full simulations, RHS evaluations (a sensitivity pass is counted
+both as one pass and by its RHS evaluations; "simulation equivalents" = RHS evaluations /
+those of one plain run), the differences of the estimates, and for each estimate the
+Gauss–Newton step that remains to the minimum of the fixed-weight cost (computed with
+the central-JVP sensitivities): it tells which estimator stopped short and by how much.
 """
 
 from __future__ import annotations
@@ -60,13 +68,46 @@ def problem(seed: int = 0):
     return model, man, start
 
 
+def _remaining(gn_model, man, theta, R):
+    """Gauss–Newton step left to the fixed-weight minimum: max |d| / sigma and
+    max |d| / max(|theta|, 1e-3), with accurate (central-JVP) sensitivities."""
+    y, dy, _ = gn_model.simulate_sensitivity(theta, man)
+    w = 1.0 / np.sqrt(np.diag(R))
+    r = ((man.y - y) * w).reshape(-1)
+    J = (dy * w[None, :, None]).reshape(-1, dy.shape[2])
+    M = J.T @ J
+    d = np.linalg.solve(M, J.T @ r)
+    sig = np.sqrt(np.diag(np.linalg.inv(M)))
+    return float(np.max(np.abs(d) / sig)), float(np.max(np.abs(d) / np.maximum(np.abs(theta),
+                                                                               1e-3)))
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-3)))
+
+
 def run() -> dict:
     model, man, start = problem()
+    fm = model.model
+    n_steps = man.t.size - 1
+    per_run = 4 * n_steps  # RHS evaluations of one plain simulation
+    fwd = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="forward")
+    fcen = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="forward-central")
+    cen = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="central")
+    # load the compiled kernels before timing (their compilation is `make warm`'s job)
+    tiny = Manoeuvre(man.t[:3], man.u[:3], man.y[:3], x0=man.x0)
+    fwd.simulate_sensitivity(start, tiny)
+    fcen.simulate_sensitivity(start, tiny)
+    oes = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
-        oe = output_error(model, man, start, max_iter=20)
-        t_oe = time.perf_counter() - t0
+        for key, m in (("forward", fwd), ("forward-central", fcen), ("central", cen)):
+            m.counter.reset()
+            t0 = time.perf_counter()
+            oe = output_error(m, man, start, max_iter=20)
+            oes[key] = (oe, time.perf_counter() - t0, m.counter.rhs_evaluations,
+                        m.counter.sensitivity_passes, m.counter.simulations)
+    oe, t_oe, rhs_oe, passes_oe, sims_oe = oes["forward"]
     w = 1.0 / np.sqrt(np.diag(oe.noise_cov))
     count = [0]
 
@@ -77,52 +118,101 @@ def run() -> dict:
             return np.full(man.y.size, 1e6)
         return ((man.y - y) * w).ravel()
 
+    def jac(theta):
+        _y, dy, _ = fcen.simulate_sensitivity(theta, man)
+        return -(dy * w[None, :, None]).reshape(-1, dy.shape[2])
+
+    tight = {"ftol": 1e-12, "xtol": 1e-12, "gtol": 1e-12}
     t0 = time.perf_counter()
-    ls = least_squares(resid, start, jac="2-point", x_scale="jac", ftol=1e-12, xtol=1e-12,
-                       gtol=1e-12, diff_step=1e-6)
+    ls = least_squares(resid, start, jac="2-point", x_scale="jac", diff_step=1e-6, **tight)
     t_ls = time.perf_counter() - t0
     n_ls = count[0]
-    # the same problem with a central-difference Jacobian (the sensitivities OE uses),
-    # for the agreement of the estimates
     count[0] = 0
-    ls3 = least_squares(resid, start, jac="3-point", x_scale="jac", ftol=1e-14, xtol=1e-14,
-                        gtol=1e-14, diff_step=1e-5)
+    t0 = time.perf_counter()
+    ls3 = least_squares(resid, start, jac="3-point", x_scale="jac", diff_step=1e-5,
+                        ftol=1e-14, xtol=1e-14, gtol=1e-14)
+    t_ls3 = time.perf_counter() - t0
     n_ls3 = count[0]
-    d_sigma = float(np.max(np.abs(ls.x - oe.theta) / oe.std_err))
-    d_rel = float(np.max(np.abs(ls.x - oe.theta) / np.maximum(np.abs(oe.theta), 1e-3)))
-    d3_rel = float(np.max(np.abs(ls3.x - oe.theta) / np.maximum(np.abs(oe.theta), 1e-3)))
-    d3_sigma = float(np.max(np.abs(ls3.x - oe.theta) / oe.std_err))
-    truth_sigma = float(np.max(np.abs(oe.theta - model.theta0) / oe.std_err))
+    count[0] = 0
+    fcen.counter.reset()
+    lsj = least_squares(resid, start, jac=jac, x_scale="jac", ftol=1e-15, xtol=1e-15,
+                        gtol=1e-15)
+    n_lsj = count[0]
+    left = {k: _remaining(fcen, man, v[0].theta, oe.noise_cov) for k, v in oes.items()}
+    left_ls = {k: _remaining(fcen, man, x, oe.noise_cov)
+               for k, x in (("2-point", ls.x), ("3-point", ls3.x), ("jac", lsj.x))}
+    sd = oe.std_err
+    truth_sigma = float(np.max(np.abs(oe.theta - model.theta0) / sd))
+    row = {"peer": None, "ratio": None, "target": "-"}
     res = [
-        {"case": "output_error wall time", "value": t_oe, "unit": "s",
+        {"case": "output_error (forward sensitivities) wall time", "value": t_oe, "unit": "s",
          "peer": "scipy least_squares (2-point FD)", "ratio": t_oe / t_ls,
          "target": "ratio <= 1"},
-        {"case": "output_error full simulations", "value": float(oe.n_simulations),
+        {"case": "output_error (forward) full simulations (plain runs + sensitivity passes)",
+         "value": float(oe.n_simulations), "unit": "runs",
+         "peer": "scipy least_squares (2-point FD)", "ratio": oe.n_simulations / n_ls,
+         "target": "ratio < 1"},
+        {**row, "case": "output_error (forward) sensitivity passes", "value": float(passes_oe),
+         "unit": "passes"},
+        {"case": "output_error (forward) RHS evaluations / plain run", "value": rhs_oe / per_run,
          "unit": "runs", "peer": "scipy least_squares (2-point FD)",
-         "ratio": oe.n_simulations / n_ls, "target": "ratio < 1"},
-        {"case": "least_squares wall time", "value": t_ls, "unit": "s", "peer": None,
-         "ratio": None, "target": "-"},
-        {"case": "least_squares full simulations", "value": float(n_ls), "unit": "runs",
-         "peer": None, "ratio": None, "target": "-"},
-        {"case": "least_squares (3-point) full simulations", "value": float(n_ls3),
-         "unit": "runs", "peer": None, "ratio": None, "target": "-"},
-        {"case": "estimates: max |LS3 - OE| / max(|OE|, 1e-3)", "value": d3_rel, "unit": "1",
-         "peer": "scipy least_squares 3-point", "ratio": None, "target": "<= 1e-6"},
-        {"case": "estimates: max |LS3 - OE| / CR bound", "value": d3_sigma, "unit": "sigma",
-         "peer": "scipy least_squares 3-point", "ratio": None, "target": "<< 1"},
-        {"case": "estimates: max |LS - OE| / max(|OE|, 1e-3)", "value": d_rel, "unit": "1",
-         "peer": "scipy least_squares", "ratio": None, "target": "<= 1e-6"},
-        {"case": "estimates: max |LS - OE| / CR bound", "value": d_sigma, "unit": "sigma",
-         "peer": "scipy least_squares", "ratio": None, "target": "<< 1"},
-        {"case": "OE estimates vs truth: max |error| / CR bound", "value": truth_sigma,
-         "unit": "sigma", "peer": None, "ratio": None, "target": "< 3-4"},
-        {"case": "output_error iterations", "value": float(oe.iterations), "unit": "1",
-         "peer": None, "ratio": None, "target": "-"},
+         "ratio": rhs_oe / per_run / n_ls, "target": "ratio < 1"},
+        {**row, "case": "least_squares (2-point) wall time", "value": t_ls, "unit": "s"},
+        {**row, "case": "least_squares (2-point) full simulations", "value": float(n_ls),
+         "unit": "runs"},
+        {**row, "case": "least_squares (3-point) wall time", "value": t_ls3, "unit": "s"},
+        {**row, "case": "least_squares (3-point) full simulations", "value": float(n_ls3),
+         "unit": "runs"},
     ]
-    notes = (f"10 parameters, 20 s at 200 Hz (4001 samples, {len(OUTPUTS)} outputs); OE converged="
-             f"{oe.converged}; least_squares status {ls.status} ({ls.message}); "
-             "sensitivities by central differences on the compiled simulator (2 n_p + 1 "
-             "runs per iteration): forward sensitivity equations were not built")
+    for key in ("forward-central", "central"):
+        _o, t_k, rhs_k, _p, _s = oes[key]
+        res.append({"case": f"output_error ({key}) wall time", "value": t_k, "unit": "s",
+                    "peer": "scipy least_squares (2-point FD)", "ratio": t_k / t_ls,
+                    "target": "-"})
+        res.append({**row, "case": f"output_error ({key}) RHS evaluations / plain run",
+                    "value": rhs_k / per_run, "unit": "runs"})
+    res += [
+        {"case": "estimates: max |LS(jac = central-JVP) - OE(forward)| / max(|OE|, 1e-3)",
+         "value": _rel(lsj.x, oe.theta), "unit": "1",
+         "peer": "least_squares, accurate jac", "ratio": None, "target": "<= 1e-6"},
+        {"case": "estimates: max |LS(jac = central-JVP) - OE(forward-central)| / max(|OE|, "
+         "1e-3)", "value": _rel(lsj.x, oes["forward-central"][0].theta), "unit": "1",
+         "peer": "least_squares, accurate jac", "ratio": None, "target": "<= 1e-6"},
+        {"case": "estimates: max |LS3 - OE(forward)| / max(|OE|, 1e-3)",
+         "value": _rel(ls3.x, oe.theta), "unit": "1", "peer": "least_squares 3-point",
+         "ratio": None, "target": "<= 1e-6"},
+        {"case": "estimates: max |LS2 - OE(forward)| / max(|OE|, 1e-3)",
+         "value": _rel(ls.x, oe.theta), "unit": "1", "peer": "least_squares 2-point",
+         "ratio": None, "target": "<= 1e-6"},
+        {**row, "case": "estimates: max |LS3 - OE(forward)| / CR bound",
+         "value": float(np.max(np.abs(ls3.x - oe.theta) / sd)), "unit": "sigma"},
+    ]
+    for key, (sig, rel) in left.items():
+        res.append({**row, "case": f"step left to the minimum: OE ({key}), / CR bound",
+                    "value": sig, "unit": "sigma"})
+        res.append({**row, "case": f"step left to the minimum: OE ({key}), relative",
+                    "value": rel, "unit": "1"})
+    for key, (sig, rel) in left_ls.items():
+        res.append({**row, "case": f"step left to the minimum: least_squares ({key}), / CR "
+                    "bound", "value": sig, "unit": "sigma"})
+        res.append({**row, "case": f"step left to the minimum: least_squares ({key}), "
+                    "relative", "value": rel, "unit": "1"})
+    res += [
+        {**row, "case": "OE estimates vs truth: max |error| / CR bound", "value": truth_sigma,
+         "unit": "sigma", "target": "< 3-4"},
+        {**row, "case": "output_error (forward) iterations", "value": float(oe.iterations),
+         "unit": "1"},
+    ]
+    notes = (f"10 parameters, 20 s at 200 Hz (4001 samples, {len(OUTPUTS)} outputs); OE "
+             f"converged={oe.converged} in {oe.iterations} iterations ({passes_oe} "
+             f"sensitivity passes + {sims_oe} plain runs, {rhs_oe} RHS evaluations = "
+             f"{rhs_oe / per_run:.0f} plain-run equivalents); least_squares 2-point status "
+             f"{ls.status}, 3-point {ls3.status}, with the central-JVP jac {lsj.status} "
+             f"({n_lsj} runs + {lsj.njev} sensitivity passes). Forward sensitivity "
+             "equations: built (ornithopter.sim.sensitivity). Finite-difference Jacobians of "
+             "whole 20 s simulations are limited by rounding that the flight amplifies, so "
+             "least_squares with them stops ~1e-6 sigma short of the minimum; the "
+             "'step left' rows measure that for each estimate")
     return {"name": "identify", "results": res, "notes": notes}
 
 

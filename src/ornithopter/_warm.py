@@ -12,6 +12,7 @@ import time
 
 _WARMERS: tuple[str, ...] = (
     "ornithopter.sim",
+    "ornithopter.sim.sensitivity",
     "ornithopter.multibody",
     "ornithopter.aero",
     "ornithopter.actuators",

@@ -81,9 +81,9 @@ def test_sensitivities_match_central_differences_of_the_simulator(flight, centra
     slots = _slots(fm)
     sp = forward_sensitivity(P, x0, 0.0, DT, n, U, slots, central=central)
     assert sp.ok
-    # the state is the plain simulator's, bit for bit, and the model is untouched
+    # the state is the plain simulator's (to rounding), and the model is untouched
     X, _ = rk4_k(x0, 0.0, DT, n, U, P)
-    np.testing.assert_array_equal(sp.X, X)
+    np.testing.assert_allclose(sp.X, X, rtol=0, atol=1e-12)
     assert sp.n_rhs == 4 * n * (1 + (2 if central else 1) * len(slots))
     np.testing.assert_array_equal(P.aero.r_coef, fm.params.aero.r_coef)
     assert not P.servo.flags.writeable

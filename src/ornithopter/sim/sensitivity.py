@@ -46,7 +46,15 @@ import numpy as np
 from numba import njit
 
 from ornithopter.errors import ModelError
-from ornithopter.sim.flight import N_BASE, FlightParams, _evaluate, _workspace
+from ornithopter.sim._borrow import borrow, keep_alive
+from ornithopter.sim.flight import (
+    N_BASE,
+    FlightParams,
+    _borrowed,
+    _evaluate,
+    _evaluate_i,
+    _workspace,
+)
 
 __all__ = [
     "TABLES",
@@ -85,40 +93,6 @@ def _put(tab, idx, value, r_coef, p_tab, drive, servo):
         drive[idx[0]] = value
     elif tab == 3:
         servo[idx[0], idx[1]] = value
-
-
-@njit(**_OPTS)
-def _directional(t, x, D, u, P, W, f0, kd, xp, fp, fm, tables, tab, idx, value, h, central,
-                 noaux):
-    """f(t, x) into f0 and the directional differences along (D_j, e_j) into kd (n_d, n_x).
-
-    Returns the number of RHS evaluations.
-    """
-    r_coef, p_tab, drive, servo = tables
-    nx = x.shape[0]
-    nd = D.shape[0]
-    _evaluate(t, x, u, P, W, f0, noaux)
-    for j in range(nd):
-        hj = h[j]
-        for i in range(nx):
-            xp[i] = x[i] + hj * D[j, i]
-        if tab[j] >= 0:
-            _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
-        _evaluate(t, xp, u, P, W, fp, noaux)
-        if central:
-            for i in range(nx):
-                xp[i] = x[i] - hj * D[j, i]
-            if tab[j] >= 0:
-                _put(tab[j], idx[j], value[j] - hj, r_coef, p_tab, drive, servo)
-            _evaluate(t, xp, u, P, W, fm, noaux)
-            for i in range(nx):
-                kd[j, i] = (fp[i] - fm[i]) / (2.0 * hj)
-        else:
-            for i in range(nx):
-                kd[j, i] = (fp[i] - f0[i]) / hj
-        if tab[j] >= 0:
-            _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
-    return 1 + nd * (2 if central else 1)
 
 
 @njit(**_OPTS)
@@ -163,50 +137,109 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
         False if the state or a sensitivity became non-finite (the rest is NaN).
     n_rhs : int
         RHS evaluations used.
+
+    Notes
+    -----
+    As :func:`~ornithopter.sim.flight.rk4_k`, the loop runs on borrowed (not
+    reference-counted) views of the parameters, workspace and scratch arrays, whose owners
+    are kept alive to the end, and all evaluations share one inlined call site.
     """
+    r_coef0, p_tab0, drive0, servo0 = tables
     nx = x0.shape[0]
     nd = S0.shape[0]
     n_out = n_steps // stride + 1
     X = np.empty((n_out, nx))
     S = np.empty((n_out, nd, nx))
-    x = x0.copy()
-    s = S0.copy()
-    X[0] = x
-    S[0] = s
-    xt = np.empty(nx)
-    Dt = np.empty((nd, nx))
-    k1, k2, k3, k4 = np.empty(nx), np.empty(nx), np.empty(nx), np.empty(nx)
-    d1, d2, d3, d4 = (np.empty((nd, nx)), np.empty((nd, nx)), np.empty((nd, nx)),
-                      np.empty((nd, nx)))
-    xp, fp, fm = np.empty(nx), np.empty(nx), np.empty(nx)
-    W = _workspace(P.tree.mass.shape[0])
-    noaux = np.empty(0)
+    X[0] = x0
+    S[0] = S0
+    own_v = np.empty((9, nx))  # x, xt, xp, fp, k1..k4, spare
+    own_m = np.empty((6, nd, nx))  # s, Dt, d1..d4
+    W0 = _workspace(P.tree.mass.shape[0])
+    noaux0 = np.empty(0)
+    Pb, W = _borrowed(P, W0)
+    V = borrow(own_v)
+    Mx = borrow(own_m)
+    Ub = borrow(U)
+    noaux = borrow(noaux0)
+    r_coef, p_tab, drive, servo = borrow(r_coef0), borrow(p_tab0), borrow(drive0), borrow(servo0)
+    x, xt, xp, fp = V[0], V[1], V[2], V[3]
+    K = V[4:8]
+    s, Dt = Mx[0], Mx[1]
+    D = Mx[2:6]
+    for i in range(nx):
+        x[i] = x0[i]
+        for j in range(nd):
+            s[j, i] = S0[j, i]
     h2 = 0.5 * dt
     h6 = dt / 6.0
+    per = 2 if central else 1
+    n_ev = 1 + per * nd
     n_rhs = 0
     ok = True
     for k in range(n_steps):
         t = t0 + k * dt
-        n_rhs += _directional(t, x, s, U[2 * k], P, W, k1, d1, xp, fp, fm, tables, tab, idx,
-                              value, h, central, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + h2 * k1[i]
-            for j in range(nd):
-                Dt[j, i] = s[j, i] + h2 * d1[j, i]
-        n_rhs += _directional(t + h2, xt, Dt, U[2 * k + 1], P, W, k2, d2, xp, fp, fm, tables,
-                              tab, idx, value, h, central, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + h2 * k2[i]
-            for j in range(nd):
-                Dt[j, i] = s[j, i] + h2 * d2[j, i]
-        n_rhs += _directional(t + h2, xt, Dt, U[2 * k + 1], P, W, k3, d3, xp, fp, fm, tables,
-                              tab, idx, value, h, central, noaux)
-        for i in range(nx):
-            xt[i] = x[i] + dt * k3[i]
-            for j in range(nd):
-                Dt[j, i] = s[j, i] + dt * d3[j, i]
-        n_rhs += _directional(t + dt, xt, Dt, U[2 * k + 2], P, W, k4, d4, xp, fp, fm, tables,
-                              tab, idx, value, h, central, noaux)
+        for st in range(4):
+            # stage state xt and direction Dt: x + c dt k_prev, s + c dt d_prev
+            if st == 0:
+                c = 0.0
+                ts = t
+                row = 2 * k
+            elif st == 3:
+                c = dt
+                ts = t + dt
+                row = 2 * k + 2
+            else:
+                c = h2
+                ts = t + h2
+                row = 2 * k + 1
+            if st == 0:
+                for i in range(nx):
+                    xt[i] = x[i]
+                    for j in range(nd):
+                        Dt[j, i] = s[j, i]
+            else:
+                kp = K[st - 1]
+                dp = D[st - 1]
+                for i in range(nx):
+                    xt[i] = x[i] + c * kp[i]
+                    for j in range(nd):
+                        Dt[j, i] = s[j, i] + c * dp[j, i]
+            kst = K[st]
+            dst = D[st]
+            # evaluation e = 0: f(xt); then per direction j: f(xt + h Dt_j, theta + h e_j)
+            # (and f(xt - h Dt_j, theta - h e_j) when central), all at one call site
+            for e in range(n_ev):
+                if e == 0:
+                    for i in range(nx):
+                        xp[i] = xt[i]
+                    j = -1
+                    sg = 0.0
+                else:
+                    j = (e - 1) // per
+                    sg = 1.0 if (e - 1) % per == 0 else -1.0
+                    hj = sg * h[j]
+                    for i in range(nx):
+                        xp[i] = xt[i] + hj * Dt[j, i]
+                    if tab[j] >= 0:
+                        _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
+                _evaluate_i(ts, xp, Ub[row], Pb, W, kst if e == 0 else fp, noaux)
+                if e > 0:
+                    if tab[j] >= 0:
+                        _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
+                    if not central:
+                        inv = 1.0 / h[j]
+                        for i in range(nx):
+                            dst[j, i] = (fp[i] - kst[i]) * inv
+                    elif sg > 0.0:
+                        for i in range(nx):
+                            dst[j, i] = fp[i]
+                    else:
+                        inv = 0.5 / h[j]
+                        for i in range(nx):
+                            dst[j, i] = (dst[j, i] - fp[i]) * inv
+            n_rhs += n_ev
+        d1, d2, d3, d4 = D[0], D[1], D[2], D[3]
+        k1, k2, k3, k4 = K[0], K[1], K[2], K[3]
         finite = True
         for i in range(nx):
             x[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
@@ -232,8 +265,14 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
             break
         if (k + 1) % stride == 0:
             r = (k + 1) // stride
-            X[r] = x
-            S[r] = s
+            for i in range(nx):
+                X[r, i] = x[i]
+                for j in range(nd):
+                    S[r, j, i] = s[j, i]
+    keep_alive(W0)
+    keep_alive(own_v)
+    keep_alive(own_m)
+    keep_alive(noaux0)
     return X, S, ok, n_rhs
 
 
