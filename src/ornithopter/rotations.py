@@ -195,16 +195,23 @@ def quat_to_dcm(q: ArrayLike) -> np.ndarray:
         2016, eq. 1.8-16).
     """
     q = _unit_quat(q)
-    q0, q1, q2, q3 = np.ascontiguousarray(np.moveaxis(q, -1, 0))
+    C = np.stack(_dcm_entries(*np.ascontiguousarray(np.moveaxis(q, -1, 0))), axis=-1)
+    return C.reshape((*q.shape[:-1], 3, 3))
+
+
+def _dcm_entries(q0, q1, q2, q3):
+    """The nine entries of R(q) (module docstring), row by row, for a unit quaternion.
+
+    Plain arithmetic on floats or arrays alike: :func:`quat_to_dcm` calls it on arrays and
+    the compiled estimator kernels (``estimation._quat.dcm_from_q``) compile it, so the
+    formula exists once.
+    """
     q11, q22, q33 = q1 * q1, q2 * q2, q3 * q3
     q01, q02, q03 = q0 * q1, q0 * q2, q0 * q3
     q12, q13, q23 = q1 * q2, q1 * q3, q2 * q3
-    C = np.stack([
-        1.0 - 2.0 * (q22 + q33), 2.0 * (q12 - q03), 2.0 * (q13 + q02),
-        2.0 * (q12 + q03), 1.0 - 2.0 * (q11 + q33), 2.0 * (q23 - q01),
-        2.0 * (q13 - q02), 2.0 * (q23 + q01), 1.0 - 2.0 * (q11 + q22),
-    ], axis=-1)
-    return C.reshape((*q.shape[:-1], 3, 3))
+    return (1.0 - 2.0 * (q22 + q33), 2.0 * (q12 - q03), 2.0 * (q13 + q02),
+            2.0 * (q12 + q03), 1.0 - 2.0 * (q11 + q33), 2.0 * (q23 - q01),
+            2.0 * (q13 - q02), 2.0 * (q23 + q01), 1.0 - 2.0 * (q11 + q22))
 
 
 def dcm_to_quat(C: ArrayLike) -> np.ndarray:

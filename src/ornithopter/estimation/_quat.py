@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ornithopter.rotations import _dcm_entries
+
 
 @njit(cache=True, inline="always")
 def qmul(p, q, out):
@@ -30,19 +32,15 @@ def qnormalize(q):
         q[i] /= n
 
 
+_dcm_entries_k = njit(cache=True, inline="always")(_dcm_entries)
+
+
 @njit(cache=True, inline="always")
 def dcm_from_q(q, C):
-    """C = C_nb = R(q) (DESIGN.md)."""
-    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    C[0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
-    C[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
-    C[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
-    C[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
-    C[1, 1] = 1.0 - 2.0 * (q1 * q1 + q3 * q3)
-    C[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
-    C[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
-    C[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
-    C[2, 2] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+    """C = C_nb = R(q) (DESIGN.md; the formula of :func:`ornithopter.rotations.quat_to_dcm`)."""
+    e = _dcm_entries_k(q[0], q[1], q[2], q[3])
+    for k in range(9):
+        C[k // 3, k % 3] = e[k]
 
 
 @njit(cache=True, inline="always")
