@@ -260,8 +260,9 @@ def avionics_outputs(av: Avionics, x: ArrayLike, xdot: ArrayLike) -> NDArray[np.
     x = np.asarray(x, dtype=float)
     xd = np.asarray(xdot, dtype=float)
     out = np.empty(9)
-    _measure_k(x, xd, av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm, av.field_ned,
-               out)
+    geom = [np.array(a) for a in (av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm,
+                                  av.field_ned)]
+    _measure_k(np.array(x), np.array(xd), *geom, out)
     return out
 
 
@@ -808,7 +809,8 @@ def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | Outpu
             if sensor_errors == "model":
                 y_bias = av.bias[i_y] + av.bias_std[i_y] * rng.standard_normal(p)
             y_noise = av.noise[i_y] * rng.standard_normal((n_samp, p))
-        geom = (av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm, av.field_ned)
+        geom = tuple(np.array(a) for a in (av.imu_location, av.gyro_dcm, av.accel_dcm,
+                                           av.mag_dcm, av.field_ned))
         est = np.full((n_samp, n_c), np.nan)
         meas = np.full((n_samp, p), np.nan)
         nz = G.shape[2]
@@ -901,10 +903,12 @@ def _orbit_outputs(model: FlightModel, orbit: np.ndarray, u_trim: np.ndarray,
     The reference is the still-air orbit: the wind of the flight is a disturbance."""
     Pc = model.params
     out = np.empty((orbit.shape[0], 9))
+    u = np.array(u_trim, dtype=float)       # writable copies: one compiled signature
+    geom = [np.array(a) for a in (av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm,
+                                  av.field_ned)]
     for i, xi in enumerate(orbit):
-        xdi = flight_rhs_k(0.0, np.ascontiguousarray(xi), u_trim, Pc)
-        _measure_k(xi, xdi, av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm,
-                   av.field_ned, out[i])
+        x = np.array(xi, dtype=float)
+        _measure_k(x, flight_rhs_k(0.0, x, u, Pc), *geom, out[i])
     return out
 
 
