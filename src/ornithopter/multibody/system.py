@@ -350,6 +350,10 @@ class MultibodySystem:
             raise ModelError("p[3:7] (the quaternion q_nb) must be non-zero")
         return arr
 
+    def _pv(self, p: object, v: object) -> tuple[np.ndarray, np.ndarray]:
+        """Checked generalized positions (n_p,) and quasi-velocities (n_v,)."""
+        return self._p(p), self._vec(v, self._nv, "v")
+
     def _body(self, i: object) -> int:
         if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
             raise ModelError(f"body index must be an int, got {type(i).__name__}")
@@ -373,8 +377,7 @@ class MultibodySystem:
         ndarray (n_p,)
             Time derivative of p [m/s, 1/s, rad/s] (Grauer & Hubbard 2013, ch. 3).
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         out = np.empty(self._np)
         _k._pdot(p, v, self._nj, out)
         return out
@@ -398,8 +401,7 @@ class MultibodySystem:
 
     def body_velocities(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Twist (n_b, 6) of each body frame origin [m/s; rad/s] in the body's own axes."""
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         return _k.body_velocities_k(self._tree, p[7:], v)
 
     def body_jacobian(self, p: np.ndarray, i: int) -> np.ndarray:
@@ -496,8 +498,7 @@ class MultibodySystem:
 
     def kinetic_energy(self, p: np.ndarray, v: np.ndarray) -> float:
         """Kinetic energy T = v^T M v / 2 [J]."""
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         return float(0.5 * v @ self._call(_k.mass_matrix_k, self._tree, p[7:]) @ v)
 
     def potential_energy(self, p: np.ndarray) -> float:
@@ -517,8 +518,7 @@ class MultibodySystem:
         Sums over bodies: ``L = sum m_b v_b``, ``H = sum (x_b - x_c) x m_b v_b + R_b I_b w_b``
         (Greenwood 2003), with body velocities from the body Jacobians.
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         t = self._tree
         R, o = _k.body_poses_k(t, p[7:])
         V = _k.body_velocities_k(t, p[7:], v)
@@ -549,14 +549,12 @@ class MultibodySystem:
     def coriolis(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(p, v) v (n_v,) [N, N m]: Coriolis, centrifugal and gyroscopic forces (compiled
         RNEA with zero acceleration and no gravity; Featherstone 2008, ch. 5 and 9)."""
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         return self._call(_k.coriolis_k, self._tree, p[7:], v)
 
     def bias(self, p: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(p, v) v + g(p) (n_v,) [N, N m] in one compiled RNEA pass."""
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         return self._call(_k.bias_k, self._tree, p[3:7], p[7:], v)
 
     def generalized_force(self, p: np.ndarray, wrenches: np.ndarray) -> np.ndarray:
@@ -620,8 +618,7 @@ class MultibodySystem:
             Bad shapes or non-finite inputs, or a mass matrix that is not positive
             definite.
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         tau = self._zero_j if tau is None else self._vec(tau, self._nj, "tau")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
         out = self._call(_k.forward_dynamics_k, self._tree, p[3:7], p[7:], v, tau, ext)
@@ -663,8 +660,7 @@ class MultibodySystem:
         PrescribedResult
             ``(vdot_fuselage (6,), joint_torques (n_j,))``, unpackable.
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         thdd = self._vec(theta_dd, self._nj, "theta_dd")
         ext = self._zero_v if external is None else self._vec(external, self._nv, "external")
         a, tau = self._call(_k.prescribed_dynamics_k, self._tree, p[3:7], p[7:], v, thdd, ext)
@@ -792,8 +788,7 @@ class MultibodySystem:
         with ``P = M v``, ``M_dot = sum_k dM/dtheta_k theta_dot_k`` and the last-but-one
         term only in the joint rows (Greenwood 2003; SPEC.md section 3).
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         M = self._call(_k.mass_matrix_k, self._tree, p[7:])
         dM = self._dM(p[7:])
         G = self._hamel(p)
@@ -811,8 +806,7 @@ class MultibodySystem:
         theta_dot_k`` (Kane & Levinson, "Dynamics: Theory and Applications", 1985;
         SPEC.md section 3).
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         t = self._tree
         Jo = _k.body_jacobians_k(t, p[7:])
         dJo = _k.jacobian_derivatives_k(t, p[7:])
@@ -839,8 +833,7 @@ class MultibodySystem:
         directions) and the skew gyroscopic part ``C2_rj = -sum_k Gamma[k, j, r] P_k`` with
         ``P = M v`` (Hamel term; cf. Featherstone 2008, ch. 9, and Greenwood 2003).
         """
-        p = self._p(p)
-        v = self._vec(v, self._nv, "v")
+        p, v = self._pv(p, v)
         nv = self._nv
         dM = np.zeros((nv, nv, nv))  # dM[j] = derivative along X_j
         dM[6:] = self._dM(p[7:])
