@@ -81,6 +81,10 @@ class AeroTables(NamedTuple):
     r_nterm: np.ndarray  # (n_r,) int64
 
 
+# Hot kernels of the flight RHS: no Python division checks (divisors are validated or
+# guarded), FMA contraction and reciprocal multiplication allowed, NaN/inf semantics kept.
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
 @njit(cache=True)
 def wind_in_bodies_k(R_fb: np.ndarray, C_nb: np.ndarray, wind_ned: np.ndarray) -> np.ndarray:
     """Wind ``wind_ned`` (3,) [m/s] -> each body's axes (n_b, 3): ``R_fb[b]^T C_nb^T w``.
@@ -103,7 +107,7 @@ def wind_in_bodies_k(R_fb: np.ndarray, C_nb: np.ndarray, wind_ned: np.ndarray) -
     return out
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def aero_wrenches_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray, rho: float,
                     phase: float, wing_angle: float, wing_rate: float) -> np.ndarray:
     """Compiled aerodynamic wrenches of all active surfaces, per body (n_b, 6).
@@ -134,7 +138,7 @@ def aero_wrenches_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray, r
     return out
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def aero_wrenches_add_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray,
                         rho: float, phase: float, wing_angle: float, wing_rate: float,
                         out: np.ndarray) -> None:
@@ -355,6 +359,7 @@ def _strip_rows(rd: ParamReader) -> np.ndarray:
         row[33], row[34] = math.cos(section[1]), math.sin(section[1])
         row[35], row[36] = math.sin(a_stall - width), math.sin(a_stall + width)
         row[37], row[38] = tw_amp * math.cos(tw_phase), tw_amp * math.sin(tw_phase)
+        row[39], row[40] = (0.0 if k == 0 else 1.0), 1.0 / n
     return rows
 
 

@@ -65,9 +65,8 @@ def _smooth_step(x: float) -> float:
     fixed-step integrator keeps its order through stall (the C1 smoothstep 3x^2 - 2x^3
     halved RK4's convergence order on the flapping wing, which crosses stall twice a stroke).
     """
-    a = math.exp(-1.0 / x)
-    b = math.exp(-1.0 / (1.0 - x))
-    return a / (a + b)
+    # = 1 / (1 + e^(1/x - 1/(1-x))): one exponential (inf near x = 0 gives 0, as it should)
+    return 1.0 / (1.0 + math.exp(1.0 / x - 1.0 / (1.0 - x)))
 
 
 @njit(cache=True, inline="always")

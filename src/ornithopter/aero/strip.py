@@ -80,13 +80,40 @@ STRIP_COLS = {
     "sin_hi": 36,  # sin(alpha_s + d)
     "twist_cos": 37,  # twist_amplitude cos(twist_phase)
     "twist_sin": 38,  # twist_amplitude sin(twist_phase)
+    "twist_chain": 39,  # 1.0: same surface as the previous row, eta larger by eta_step
+    "eta_step": 40,  # spanwise-fraction step to the next strip of the surface [-]
 }
-N_STRIP = 39
+N_STRIP = 41
+
+
+# Hot kernels of the flight RHS: no Python division checks (divisors are validated or
+# guarded), FMA contraction and reciprocal multiplication allowed, NaN/inf semantics kept.
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
+@njit(cache=True, inline="always")
+def _twist_sincos(tab, k, cph, sph, st, ct, sd, cd):
+    """sin, cos of strip k's twist and of the twist step to the next strip of its surface.
+
+    The twist ``eta_k T(phase)`` grows linearly along a surface (``T`` shared by its
+    strips, ``eta`` in steps of ``eta_step``), so along a chain of rows (``twist_chain``)
+    the sine and cosine follow by angle addition from the previous strip's; each surface
+    costs two sine-cosine pairs instead of one per strip (rounding ~ n_strips ulp).
+    Returns (st, ct, sd, cd).
+    """
+    if tab[k, 39] != 0.0:
+        return st * cd + ct * sd, ct * cd - st * sd, sd, cd
+    tw = tab[k, 21] + tab[k, 37] * cph + tab[k, 38] * sph
+    if tw == 0.0:
+        return 0.0, 1.0, 0.0, 1.0
+    a = tab[k, 20] * tw
+    d = tab[k, 40] * tw
+    return math.sin(a), math.cos(a), math.sin(d), math.cos(d)
 
 
 @njit(cache=True, inline="always")
-def _strip_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho, cph, sph):
-    """Force, section moment, sin/cos(alpha) and speed of strip ``k`` (see module notes)."""
+def _strip_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho, st, ct):
+    """Force, section moment, sin/cos(alpha) and speed of strip ``k`` (see module notes);
+    ``st``, ``ct``: sine and cosine of its twist (:func:`_twist_sincos`)."""
     rx, ry, rz = tab[k, 0], tab[k, 1], tab[k, 2]
     vx = vox + wy * rz - wz * ry - gx
     vy = voy + wz * rx - wx * rz - gy
@@ -98,17 +125,11 @@ def _strip_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho, cph, sph):
     if v2 < 1e-24:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0
     speed = math.sqrt(v2)
-    sg = un / speed
-    cg = uc / speed
-    twist = tab[k, 20] * (tab[k, 21] + tab[k, 37] * cph + tab[k, 38] * sph)
-    if twist != 0.0:
-        st = math.sin(twist)
-        ct = math.cos(twist)
-        sa = sg * ct + cg * st
-        ca = cg * ct - sg * st
-    else:
-        sa = sg
-        ca = cg
+    inv = 1.0 / speed
+    sg = un * inv
+    cg = uc * inv
+    sa = sg * ct + cg * st
+    ca = cg * ct - sg * st
     cl, cd, cm = section_sincos_k(sa, ca, tab[k, 25], tab[k, 33], tab[k, 34], tab[k, 27],
                                   tab[k, 28],
                                   tab[k, 35], tab[k, 36], tab[k, 31], tab[k, 32])
@@ -122,7 +143,7 @@ def _strip_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho, cph, sph):
     return fx, fy, fz, km * tab[k, 12], km * tab[k, 13], km * tab[k, 14], sa, ca, speed
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
                   wind_b: np.ndarray, rho: float, phase: float) -> np.ndarray:
     """Compiled per-strip loads.
@@ -152,12 +173,14 @@ def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
     out = np.zeros((n, 8))
     cph = math.cos(2.0 * math.pi * phase)
     sph = math.sin(2.0 * math.pi * phase)
+    st, ct, sd, cd = 0.0, 1.0, 0.0, 1.0
     for k in range(n):
         b = s_body[k]
+        st, ct, sd, cd = _twist_sincos(s_tab, k, cph, sph, st, ct, sd, cd)
         fx, fy, fz, mx, my, mz, sa, ca, speed = _strip_one(
             s_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2], body_vel[b, 3],
             body_vel[b, 4], body_vel[b, 5], wind_b[b, 0], wind_b[b, 1], wind_b[b, 2], rho,
-            cph, sph)
+            st, ct)
         out[k, 0], out[k, 1], out[k, 2] = fx, fy, fz
         out[k, 3], out[k, 4], out[k, 5] = mx, my, mz
         out[k, 6] = math.atan2(sa, ca) if speed > 0.0 else 0.0
@@ -165,7 +188,7 @@ def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
     return out
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
                          wind_b: np.ndarray, rho: float, phase: float,
                          out: np.ndarray) -> None:
@@ -176,12 +199,14 @@ def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.nda
     """
     cph = math.cos(2.0 * math.pi * phase)
     sph = math.sin(2.0 * math.pi * phase)
+    st, ct, sd, cd = 0.0, 1.0, 0.0, 1.0
     for k in range(s_tab.shape[0]):
         b = s_body[k]
+        st, ct, sd, cd = _twist_sincos(s_tab, k, cph, sph, st, ct, sd, cd)
         fx, fy, fz, mx, my, mz, _, _, _ = _strip_one(
             s_tab, k, body_vel[b, 0], body_vel[b, 1], body_vel[b, 2], body_vel[b, 3],
             body_vel[b, 4], body_vel[b, 5], wind_b[b, 0], wind_b[b, 1], wind_b[b, 2], rho,
-            cph, sph)
+            st, ct)
         rx, ry, rz = s_tab[k, 0], s_tab[k, 1], s_tab[k, 2]
         out[b, 0] += fx
         out[b, 1] += fy

@@ -46,6 +46,10 @@ PLATE_COLS = {
 N_PLATE = 17
 
 
+# Hot kernels of the flight RHS: no Python division checks (divisors are validated or
+# guarded), FMA contraction and reciprocal multiplication allowed, NaN/inf semantics kept.
+_OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+
 @njit(cache=True, inline="always")
 def _plate_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho):
     """Force, moment about the body origin, alpha_t, beta_t, V of one plate."""
@@ -80,7 +84,7 @@ def _plate_one(tab, k, vox, voy, voz, wx, wy, wz, gx, gy, gz, rho):
             math.atan2(-uz, -ux), math.asin(max(-1.0, min(1.0, -uy / speed))), speed)
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
                   wind_b: np.ndarray, rho: float) -> np.ndarray:
     """Compiled flat-plate loads.
@@ -107,7 +111,7 @@ def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
     return out
 
 
-@njit(cache=True)
+@njit(**_OPTS)
 def plate_wrenches_add_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
                          wind_b: np.ndarray, rho: float, out: np.ndarray) -> None:
     """Add the plates' wrenches about each body origin to ``out`` (n_b, 6) (no allocation).
