@@ -10,7 +10,8 @@ and tail_pitch. Every estimator starts from the same perturbed values:
 - ``orn.sysid.output_error`` (Gauss–Newton, noise covariance re-estimated) with the flight
   model's forward sensitivity equations (:mod:`ornithopter.sim.sensitivity`, one-sided
   directional differences: one augmented pass of 1 + n_p RHS evaluations per stage per
-  iteration), and for reference with central-JVP sensitivities and with the estimator's
+  iteration, then one refined step with the central-JVP pass), and for reference without
+  that refinement, with central-JVP sensitivities throughout and with the estimator's
   central differences of whole simulations (2 n_p + 1 runs per iteration);
 - ``scipy.optimize.least_squares`` (trust region, 2-point and 3-point finite-difference
   Jacobians, tight tolerances) on the same residuals weighted by the output-error
@@ -101,10 +102,11 @@ def run() -> dict:
     oes = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for key, m in (("forward", fwd), ("forward-central", fcen), ("central", cen)):
+        for key, m, refine in (("forward", fwd, True), ("forward, refine=False", fwd, False),
+                               ("forward-central", fcen, True), ("central", cen, True)):
             m.counter.reset()
             t0 = time.perf_counter()
-            oe = output_error(m, man, start, max_iter=20)
+            oe = output_error(m, man, start, max_iter=20, refine=refine)
             oes[key] = (oe, time.perf_counter() - t0, m.counter.rhs_evaluations,
                         m.counter.sensitivity_passes, m.counter.simulations)
     oe, t_oe, rhs_oe, passes_oe, sims_oe = oes["forward"]
@@ -135,8 +137,9 @@ def run() -> dict:
     n_ls3 = count[0]
     count[0] = 0
     fcen.counter.reset()
-    lsj = least_squares(resid, start, jac=jac, x_scale="jac", ftol=1e-15, xtol=1e-15,
-                        gtol=1e-15)
+    # (ftol off: a relative cost change of ~1e-15 is reached ~1e-6 sigma from the minimum)
+    lsj = least_squares(resid, start, jac=jac, x_scale="jac", ftol=None, xtol=1e-12,
+                        gtol=1e-12)
     n_lsj = count[0]
     left = {k: _remaining(fcen, man, v[0].theta, oe.noise_cov) for k, v in oes.items()}
     left_ls = {k: _remaining(fcen, man, x, oe.noise_cov)
@@ -164,7 +167,7 @@ def run() -> dict:
         {**row, "case": "least_squares (3-point) full simulations", "value": float(n_ls3),
          "unit": "runs"},
     ]
-    for key in ("forward-central", "central"):
+    for key in ("forward, refine=False", "forward-central", "central"):
         _o, t_k, rhs_k, _p, _s = oes[key]
         res.append({"case": f"output_error ({key}) wall time", "value": t_k, "unit": "s",
                     "peer": "scipy least_squares (2-point FD)", "ratio": t_k / t_ls,
@@ -209,10 +212,13 @@ def run() -> dict:
              f"{rhs_oe / per_run:.0f} plain-run equivalents); least_squares 2-point status "
              f"{ls.status}, 3-point {ls3.status}, with the central-JVP jac {lsj.status} "
              f"({n_lsj} runs + {lsj.njev} sensitivity passes). Forward sensitivity "
-             "equations: built (ornithopter.sim.sensitivity). Finite-difference Jacobians of "
-             "whole 20 s simulations are limited by rounding that the flight amplifies, so "
-             "least_squares with them stops ~1e-6 sigma short of the minimum; the "
-             "'step left' rows measure that for each estimate")
+             "equations: built (ornithopter.sim.sensitivity). least_squares' trust region "
+             "accepts steps on cost decreases, which a 20 000-residual cost resolves only to "
+             "~1e-16 relative, i.e. ~1e-6 sigma from the minimum even with an accurate jac; "
+             "its finite-difference Jacobians of whole 20 s runs add rounding that the flight "
+             "amplifies (~1e-5 sigma). The 'step left' rows (Gauss-Newton step to the "
+             "fixed-weight minimum, central-JVP sensitivities) say which estimate stopped "
+             "short. Wall times on a shared machine: compare with best-of-N ratios")
     return {"name": "identify", "results": res, "notes": notes}
 
 

@@ -272,7 +272,7 @@ def test_output_error_with_forward_sensitivities_recovers_the_truth(noisy):
     fm, names, outs, man, truth, sig = noisy
     start = truth * np.array([0.8, 1.2, 1.3, 1.3])
     fits = {}
-    for mode in ("forward", "central"):
+    for mode in ("forward", "forward-central", "central"):
         m = FlightOutputErrorModel(fm, names, outs, sensitivities=mode)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -289,3 +289,9 @@ def test_output_error_with_forward_sensitivities_recovers_the_truth(noisy):
     assert ref.converged
     assert np.max(np.abs(res.theta - ref.theta) / res.std_err) < 1e-3
     assert rhs < rhs_c
+    # one-sided passes, then one refined (central-JVP) step: the estimate of central JVPs
+    # throughout
+    acc, rhs_a = fits["forward-central"]
+    assert acc.converged
+    assert np.max(np.abs(res.theta - acc.theta) / res.std_err) < 1e-6
+    assert rhs < rhs_a

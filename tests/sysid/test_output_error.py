@@ -277,3 +277,49 @@ def test_full_noise_covariance_is_estimated():
     assert np.all(np.abs(res.theta - TRUE) < 4 * res.std_err)
     diag = output_error(MODEL, Manoeuvre(t, u, z), TRUE * 1.1)
     assert diag.noise_cov[0, 1] == 0.0
+
+
+class _RoughSensitivities:
+    """The exact linear model whose simulate_sensitivity carries an error outside the span
+    of the true sensitivities (so the Gauss–Newton fixed point moves), and whose
+    refined_sensitivity is exact."""
+
+    def __init__(self, rough: float):
+        self.rough = rough
+        self.names = NAMES
+        self.refined_calls = 0
+
+    def simulate(self, theta, man, x0=None):
+        return MODEL.simulate(theta, man, x0)
+
+    def simulate_sensitivity(self, theta, man, x0=None):
+        y, dy, dx0 = MODEL.simulate_sensitivity(theta, man, x0)
+        wobble = np.sin(np.outer(man.t, 3.0 + np.arange(dy.shape[2])))  # (N, n_p)
+        dy = dy + self.rough * np.max(np.abs(dy), axis=0)[None] * wobble[:, None, :]
+        return y, dy, dx0
+
+    def refined_sensitivity(self, theta, man, x0=None):
+        self.refined_calls += 1
+        return MODEL.simulate_sensitivity(theta, man, x0)
+
+
+def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities():
+    t, u, x = _record()
+    rng = np.random.default_rng(7)
+    man = Manoeuvre(t, u, x + SIGMA * rng.standard_normal(x.shape))
+    exact = output_error(MODEL, man, TRUE * 1.2)
+    rough = _RoughSensitivities(1e-3)
+    plain = output_error(rough, man, TRUE * 1.2, refine=False)
+    assert rough.refined_calls == 0
+    refined = output_error(rough, man, TRUE * 1.2)
+    assert rough.refined_calls == 1
+    assert plain.converged and refined.converged and exact.converged
+    off = np.max(np.abs(plain.theta - exact.theta) / exact.std_err)
+    fixed = np.max(np.abs(refined.theta - exact.theta) / exact.std_err)
+    assert off > 1e-5  # the rough sensitivities really move the estimate
+    # one Gauss–Newton step contracts the distance by the iteration's linear rate (about
+    # 1/130 here; nonzero residuals make Gauss–Newton converge linearly)
+    assert fixed < 0.05 * off, (off, fixed)
+    assert refined.n_simulations == plain.n_simulations + 2  # one refined, one plain run
+    # statistics from the refined sensitivities one (small) step back
+    np.testing.assert_allclose(refined.std_err, exact.std_err, rtol=1e-3)

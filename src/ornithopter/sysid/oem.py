@@ -15,6 +15,9 @@ A *model* is any object with
 - optionally ``simulate_sensitivity(theta, manoeuvre, x0) -> (y, dy_dtheta, dy_dx0)``
   with shapes (N, n_y), (N, n_y, n_p), (N, n_y, n_x): forward sensitivities, used instead
   of finite differences (unless the model's ``provides_sensitivity`` is False);
+- optionally ``refined_sensitivity(theta, manoeuvre, x0)``: the same, more accurate and
+  more costly (or None when there is nothing better), used once for a final
+  Gauss–Newton step after convergence (``refine``);
 - ``n_states`` (int) when initial states are estimated.
 
 :class:`LinearStateSpaceModel` adapts continuous-time A(θ), B(θ), C(θ), D(θ) matrices,
@@ -576,15 +579,22 @@ class _Problem:
             out.append(y + b)
         return out
 
-    def sensitivities(self, q, use_model: bool):
-        """Outputs and dy/dq (N_i, n_y, n_q) per manoeuvre."""
+    def sensitivities(self, q, use_model: bool, refined: bool = False):
+        """Outputs and dy/dq (N_i, n_y, n_q) per manoeuvre (None if ``refined`` and the
+        model has no refined sensitivities)."""
         ys, ss = [], []
         for i, man in enumerate(self.mans):
             theta, x0, b = self.split(q, i)
             s = np.zeros((man.y.shape[0], self.n_y, self.n_q))
             off = self.p + self.per * i
             if use_model:
-                y, dth, dx0 = self.model.simulate_sensitivity(theta, man, x0)
+                if refined:
+                    out = self.model.refined_sensitivity(theta, man, x0)
+                    if out is None:
+                        return None
+                    y, dth, dx0 = out
+                else:
+                    y, dth, dx0 = self.model.simulate_sensitivity(theta, man, x0)
                 self.sims += 1
                 s[:, :, : self.p] = dth
                 if self.est_x0:
@@ -691,6 +701,7 @@ def output_error(
     rtol_noise: float = 1e-6,
     max_lag: int | str | None = "auto",
     raise_on_failure: bool = False,
+    refine: bool = True,
 ) -> OutputErrorResult:
     """Maximum-likelihood output-error estimate of model parameters from several manoeuvres.
 
@@ -747,6 +758,13 @@ def output_error(
     raise_on_failure : bool, default False
         Raise :class:`~ornithopter.errors.ConvergenceError` instead of warning when the
         iteration limit is reached.
+    refine : bool, default True
+        When the model's sensitivities are used and it offers ``refined_sensitivity``:
+        once converged, take one more Gauss–Newton step with the refined sensitivities
+        (one refined run and one plain run). Cheap sensitivities move the fixed point of
+        the iteration, g = Sᵀ R⁻¹ ν = 0, by their error; the refined step removes that.
+        The final statistics then use the refined sensitivities at the previous iterate
+        (the step is a tiny fraction of a standard error).
 
     Returns
     -------
@@ -893,6 +911,29 @@ def output_error(
         if raise_on_failure:
             raise ConvergenceError(msg, residual=costs[-1], iterations=max_iter, last=q.copy())
         warnings.warn(msg, ConvergenceWarning, stacklevel=2)
+    refined = None
+    if converged and refine and use_model and hasattr(model, "refined_sensitivity"):
+        refined = prob.sensitivities(q, use_model, refined=True)
+    if refined is not None:
+        ys, ss = refined
+        res = [m.y - y for m, y in zip(mans, ys)]
+        R = _noise_cov(res, noise_cov)
+        rinv = np.linalg.inv(R)
+        J = _cost(res, rinv)
+        M, g = _information(ss, res, rinv)
+        d = np.sqrt(np.diag(M))
+        try:
+            step = np.linalg.solve(M / np.outer(d, d), g / d) / d
+        except np.linalg.LinAlgError as exc:
+            raise IdentificationError("singular information matrix") from exc
+        trial = np.clip(q + step, lo, hi)
+        r_trial = residuals(trial)
+        # the step is tiny: accept it unless the cost rises beyond its rounding
+        if r_trial is not None and _cost(r_trial, rinv) <= J + 1e-12 * max(J, 1.0):
+            scale = np.maximum(np.abs(q), 1e-3 * np.maximum(np.abs(trial), 1.0))
+            rel_step = float(np.max(np.abs(trial - q) / scale))
+            q = trial
+            ys = [m.y - r for m, r in zip(mans, r_trial)]
     # final statistics at the estimate
     res = [m.y - y for m, y in zip(mans, ys)]
     R = _noise_cov(res, noise_cov)

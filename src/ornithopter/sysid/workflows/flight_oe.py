@@ -12,12 +12,14 @@ Output sensitivities (``sensitivities``): ``"forward"`` (default) integrates the
 sensitivity equations S_dot = f_x S + f_theta together with the flight in one compiled RK4
 pass (:mod:`ornithopter.sim.sensitivity`; Jacobian-vector products as one-sided directional
 differences of the compiled RHS, 1 + n_d RHS evaluations per stage), ``"forward-central"``
-the same with central directional differences (1 + 2 n_d per stage, about 100 times more
-accurate), ``"central"`` none: :func:`~ornithopter.sysid.output_error` then takes central
-differences of whole simulations (2 n_p + 1 runs per iteration). Output sensitivities
-follow from the state sensitivities through the output map (states directly; Euler
-angles and air data by their analytic derivatives; auxiliary outputs by directional
-differences of the compiled output function).
+the same with central directional differences (1 + 2 n_d per stage, about 10 times more
+accurate; with ``"forward"`` the estimator takes one final Gauss–Newton step with these,
+:meth:`FlightOutputErrorModel.refined_sensitivity`), ``"central"`` none:
+:func:`~ornithopter.sysid.output_error` then takes central differences of whole
+simulations (2 n_p + 1 runs per iteration). Output sensitivities follow from the state
+sensitivities through the output map (states directly; Euler angles and air data by their
+analytic derivatives; auxiliary outputs by directional differences of the compiled output
+function).
 
 Parameters are named by the vehicle file:
 
@@ -342,16 +344,29 @@ class FlightOutputErrorModel:
         """
         if not self.provides_sensitivity:
             raise ModelError("this model was built with sensitivities='central'")
+        return self._sensitivity_pass(theta, manoeuvre, x0,
+                                      self.sensitivities == "forward-central")
+
+    def refined_sensitivity(self, theta: np.ndarray, manoeuvre: Manoeuvre,
+                            x0: np.ndarray | None = None):
+        """With ``sensitivities="forward"``: the central-difference pass (about twice the
+        cost, ~10 times more accurate), which :func:`~ornithopter.sysid.output_error` uses
+        for one final Gauss–Newton step; otherwise None (nothing more accurate)."""
+        if self.sensitivities != "forward":
+            return None
+        return self._sensitivity_pass(theta, manoeuvre, x0, True)
+
+    def _sensitivity_pass(self, theta, manoeuvre, x0, central: bool):
         P = self.params_for(theta)
         with_x0 = x0 is not None
         x = self._start(manoeuvre, x0)
         h, n_steps, U = self._grid(manoeuvre)
-        central = self.sensitivities == "forward-central"
+        step = self.sensitivity_step if self.sensitivities == ("forward-central" if central
+                                                              else "forward") else None
         sp = forward_sensitivity(P, x, float(manoeuvre.t[0]), h, n_steps, U,
                                  [(s.table, s.index) for s in self.slots],
                                  initial_state=with_x0, central=central,
-                                 rel_step=self.sensitivity_step, typical=1.0,
-                                 stride=self.substeps)
+                                 rel_step=step, typical=1.0, stride=self.substeps)
         self.counter.sensitivity_passes += 1
         self.counter.rhs_evaluations += sp.n_rhs
         N, n_y, n_p, n_x = manoeuvre.t.size, len(self.outputs), self.n_params, self.model.n_x
