@@ -212,3 +212,70 @@ def test_compiled_rhs_direct_call_matches_wrapper(model):
     x = _x0(model)
     u = _u(model)
     np.testing.assert_array_equal(model.rhs(0.0, x, u), flight_rhs_k(0.0, x, u, model.params))
+
+
+# ---------------------------------------------------------------- added mass in the RHS
+
+@pytest.fixture(scope="module")
+def added_model() -> orn.FlightModel:
+    """The default vehicle with ``added_mass = true`` on both strip wings."""
+    import dataclasses
+
+    veh0 = orn.load_vehicle()
+    surfs = tuple(dataclasses.replace(s, params={**s.params, "added_mass": True})
+                  if s.kind == "strip_wing" else s for s in veh0.surfaces)
+    return orn.FlightModel(dataclasses.replace(veh0, surfaces=surfs))
+
+
+def test_added_mass_rhs_satisfies_the_full_newton_euler_balance(model, added_model):
+    """With added mass the RHS's accelerations close the equations of motion assembled here
+    in matrix form from the public parts: (M + M_add) v_dot + C v + g + b_add = a_aero on
+    the fuselage rows, and the logged joint torques are the joint rows' remainder, where
+    M_add, b_add (aero.strip.added_mass_terms_k) is the added-mass wrench -M_a (J v_dot +
+    Jdot v) of every wing evaluated with the accelerations the RHS returned."""
+    from ornithopter.aero.strip import added_mass_terms_k
+    from ornithopter.multibody.kernels import jacobian_derivatives_k
+
+    m = added_model
+    sysm = m.system
+    tree = sysm.tree
+    assert m.params.added_mass.shape == (sysm.n_b, 6, 6)
+    assert model.params.added_mass.shape[0] == 0  # off by default: nothing to evaluate
+    rng = np.random.default_rng(23)
+    changed = 0.0
+    for _ in range(8):
+        x = _random_state(m, rng)
+        u = _u(m) + rng.normal(0, 0.1, m.n_u)
+        xdot = m.rhs(0.3, x, u)
+        out = m.outputs(0.3, x, u)
+        _d, wing, servo = m.actuators.derivatives(x[N_BASE:], throttle=u[0], servo_u=u[1:])
+        theta, thd = m.joint_state(x, u)
+        thdd = np.zeros(sysm.n_j)
+        for j in m.params.wing_joints:
+            thdd[j] = wing[2]
+        for i, s in enumerate(m.actuators.servos):
+            thdd[s.joint] = servo[i, 2]
+        p = np.concatenate([x[0:3], x[3:7] / np.linalg.norm(x[3:7]), theta])
+        v = np.concatenate([x[7:13], thd])
+        vdot = np.concatenate([xdot[7:13], thdd])
+        rho = float(orn.aero.atmosphere.isa(-x[2]).density)
+        wr = m.aero.wrenches(sysm.body_velocities(p, v), rho=rho, phase=x[N_BASE + 1] % 1.0,
+                             wing_angle=wing[0], wing_rate=wing[1])
+        ext = sysm.generalized_force(p, wr)
+        J = sysm.frame_jacobians(p)
+        m_add, b_add = added_mass_terms_k(m.aero.added_mass(rho=rho), J,
+                                          jacobian_derivatives_k(tree, theta), v)
+        lhs = (sysm.mass_matrix(p) + m_add) @ vdot + sysm.bias(p, v) + b_add
+        scale = np.abs(sysm.mass_matrix(p) @ vdot).max() + np.abs(ext).max()
+        np.testing.assert_allclose(lhs[:6], ext[:6], atol=1e-10 * scale)
+        tau = np.array([out[f"tau_{n}"] for n in m.joint_names])
+        expect = lhs[6:] - ext[6:] + tree.stiffness * theta + tree.damping * thd
+        np.testing.assert_allclose(tau, expect, atol=1e-10 * scale)
+        # and the term matters: the same state without added mass accelerates differently
+        changed = max(changed, float(np.abs(model.rhs(0.3, x, u)[7:13] - xdot[7:13]).max()))
+    assert changed > 1e-3, changed
+
+
+def test_added_mass_keeps_rk4_order(added_model):
+    e1, e2 = _rk4_errors(added_model, (1e-3, 5e-4))
+    assert e1 / e2 > 12.0, e1 / e2

@@ -56,6 +56,7 @@ from ornithopter.multibody.kernels import (
     _composite_i,
     _crba_joints_i,
     _fx_add_rows,
+    _fx_scalar,
     _joint_rotations_i,
     _rnea_core_i,
     _velocities,
@@ -81,6 +82,10 @@ AUX_NAMES = (
     "aero_fx", "aero_fy", "aero_fz", "aero_mx", "aero_my", "aero_mz",
     "wing_angle", "wing_rate", "rho",
 )
+
+
+_NO_ADDED_MASS = np.zeros((0, 6, 6))
+_NO_ADDED_MASS.setflags(write=False)
 
 
 class FlightParams(NamedTuple):
@@ -110,6 +115,10 @@ class FlightParams(NamedTuple):
         Start time and spacing of the wind table [s].
     wind : (n_w, 3)
         Wind table, NED [m/s] (held constant beyond its ends).
+    added_mass : (n_b, 6, 6) or (0, 6, 6)
+        Added-mass matrices of the strip wings per unit air density [m^3, m^4, m^5]
+        (:meth:`ornithopter.aero.AeroModel.added_mass` at rho = 1), body axes about the body
+        origin; empty when no surface has ``added_mass = true`` (then it costs nothing).
     """
 
     tree: Tree
@@ -125,6 +134,7 @@ class FlightParams(NamedTuple):
     wind_t0: float
     wind_dt: float
     wind: np.ndarray
+    added_mass: np.ndarray = _NO_ADDED_MASS
 
 
 @njit(cache=True)
@@ -151,8 +161,12 @@ def _workspace(nb: int):
     nv = nb + 5
     nj = nb - 1
     buf = np.empty(9 * nb + nv * nv + nb + 3 * nb + 9 * nb + 4 * 6 * nb + 3 * nb + 9
-                   + 5 * nv + 6 + 2 * nj)
+                   + 5 * nv + 6 + 2 * nj + 6 * nb + 36 * nb)
     o = 0
+    A0 = buf[o:o + 6 * nb].reshape((nb, 6))
+    o += 6 * nb
+    Mc = buf[o:o + 36 * nb].reshape((nb, 6, 6))
+    o += 36 * nb
     E = buf[o:o + 9 * nb].reshape((nb, 3, 3))
     o += 9 * nb
     M = buf[o:o + nv * nv].reshape((nv, nv))
@@ -190,7 +204,8 @@ def _workspace(nb: int):
     theta = buf[o:o + nj]
     o += nj
     thd = buf[o:o + nj]
-    return E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext
+    return (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
+            A0, Mc)
 
 
 @njit(**_OPTS)
@@ -212,12 +227,130 @@ def _borrowed(P, W):
                       borrow(a.r_nterm))
     Pb = FlightParams(tree, aero, borrow(P.drive), P.wave_mean, borrow(P.wave_a),
                       borrow(P.wave_b), borrow(P.servo), borrow(P.servo_joint),
-                      borrow(P.wing_joints), P.density, P.wind_t0, P.wind_dt, borrow(P.wind))
-    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext = W
+                      borrow(P.wing_joints), P.density, P.wind_t0, P.wind_dt, borrow(P.wind),
+                      borrow(P.added_mass))
+    (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
+     A0, Mc) = W
     Wb = (borrow(E), borrow(M), borrow(cm), borrow(ch), borrow(cI), borrow(V), borrow(A),
           borrow(F), borrow(b), borrow(rhs), borrow(invd), borrow(vd), borrow(theta),
-          borrow(thd), borrow(v), borrow(Fw), borrow(wind_b), borrow(C), borrow(ext))
+          borrow(thd), borrow(v), borrow(Fw), borrow(wind_b), borrow(C), borrow(ext),
+          borrow(A0), borrow(Mc))
     return Pb, Wb
+
+
+@njit(inline="always", **_OPTS)
+def _mx6(E, r, i, c0, c1, c2, c3, c4, c5):
+    """X_i [v; w] (parent -> child motion transform, kernels module conventions), scalars."""
+    t0 = c0 + c4 * r[i, 2] - c5 * r[i, 1]
+    t1 = c1 + c5 * r[i, 0] - c3 * r[i, 2]
+    t2 = c2 + c3 * r[i, 1] - c4 * r[i, 0]
+    return (E[i, 0, 0] * t0 + E[i, 0, 1] * t1 + E[i, 0, 2] * t2,
+            E[i, 1, 0] * t0 + E[i, 1, 1] * t1 + E[i, 1, 2] * t2,
+            E[i, 2, 0] * t0 + E[i, 2, 1] * t1 + E[i, 2, 2] * t2,
+            E[i, 0, 0] * c3 + E[i, 0, 1] * c4 + E[i, 0, 2] * c5,
+            E[i, 1, 0] * c3 + E[i, 1, 1] * c4 + E[i, 1, 2] * c5,
+            E[i, 2, 0] * c3 + E[i, 2, 1] * c4 + E[i, 2, 2] * c5)
+
+
+@njit(**_OPTS)
+def _added_mass_known(tree, E, ma, rho, v, vd, V, A0, Mc, Fw):
+    """Added mass of the strip wings in the prescribed-joint equations (fuselage rows).
+
+    With the added-mass wrench ``-rho M_a,b y_dot_b`` on body b (``ma`` per unit density,
+    :func:`ornithopter.aero.strip.strip_added_mass_k`) and ``y_dot_b = X_b0 a + A0_b`` --
+    ``a`` the unknown fuselage acceleration and ``A0_b`` body b's acceleration at ``a = 0``
+    with the prescribed joint accelerations (the RNEA forward recursion without gravity,
+    Featherstone 2008, ch. 5) -- the fuselage rows gain ``sum_b X_b0^T rho M_a,b X_b0`` on
+    the left (``= J_b,base^T M_a J_b,base``, accumulated tip to root like the CRBA's
+    composite inertias into ``Mc[0]``) and the wrenches ``-rho M_a,b A0_b`` on the right,
+    added to ``Fw`` so that the generalized-force projection carries them to every row.
+    """
+    nb = tree.mass.shape[0]
+    for x in range(6):
+        A0[0, x] = 0.0
+    for i in range(1, nb):
+        p = tree.parent[i]
+        a0, a1, a2, a3, a4, a5 = _mx6(E, tree.r, i, A0[p, 0], A0[p, 1], A0[p, 2], A0[p, 3],
+                                      A0[p, 4], A0[p, 5])
+        qd = v[5 + i]
+        qdd = vd[5 + i]
+        s0, s1, s2 = tree.s[i, 0], tree.s[i, 1], tree.s[i, 2]
+        # a_i = X a_p + S qdd + V_i x (S qd), S = [0; s]
+        A0[i, 0] = a0 + (V[i, 1] * s2 - V[i, 2] * s1) * qd
+        A0[i, 1] = a1 + (V[i, 2] * s0 - V[i, 0] * s2) * qd
+        A0[i, 2] = a2 + (V[i, 0] * s1 - V[i, 1] * s0) * qd
+        A0[i, 3] = a3 + s0 * qdd + (V[i, 4] * s2 - V[i, 5] * s1) * qd
+        A0[i, 4] = a4 + s1 * qdd + (V[i, 5] * s0 - V[i, 3] * s2) * qd
+        A0[i, 5] = a5 + s2 * qdd + (V[i, 3] * s1 - V[i, 4] * s0) * qd
+    for i in range(nb):
+        for r_ in range(6):
+            t = 0.0
+            for c in range(6):
+                m = rho * ma[i, r_, c]
+                Mc[i, r_, c] = m
+                t += m * A0[i, c]
+            Fw[i, r_] -= t
+    # composite added mass, tip to root: Mc_p += X_i^T Mc_i X_i (column by column)
+    for i in range(nb - 1, 0, -1):
+        nz = False
+        for r_ in range(6):
+            for c in range(6):
+                if Mc[i, r_, c] != 0.0:
+                    nz = True
+        if not nz:
+            continue
+        p = tree.parent[i]
+        for c in range(6):
+            e0 = 1.0 if c == 0 else 0.0
+            e1 = 1.0 if c == 1 else 0.0
+            e2 = 1.0 if c == 2 else 0.0
+            e3 = 1.0 if c == 3 else 0.0
+            e4 = 1.0 if c == 4 else 0.0
+            e5 = 1.0 if c == 5 else 0.0
+            y0, y1, y2, y3, y4, y5 = _mx6(E, tree.r, i, e0, e1, e2, e3, e4, e5)
+            m0 = (Mc[i, 0, 0] * y0 + Mc[i, 0, 1] * y1 + Mc[i, 0, 2] * y2 + Mc[i, 0, 3] * y3
+                  + Mc[i, 0, 4] * y4 + Mc[i, 0, 5] * y5)
+            m1 = (Mc[i, 1, 0] * y0 + Mc[i, 1, 1] * y1 + Mc[i, 1, 2] * y2 + Mc[i, 1, 3] * y3
+                  + Mc[i, 1, 4] * y4 + Mc[i, 1, 5] * y5)
+            m2 = (Mc[i, 2, 0] * y0 + Mc[i, 2, 1] * y1 + Mc[i, 2, 2] * y2 + Mc[i, 2, 3] * y3
+                  + Mc[i, 2, 4] * y4 + Mc[i, 2, 5] * y5)
+            m3 = (Mc[i, 3, 0] * y0 + Mc[i, 3, 1] * y1 + Mc[i, 3, 2] * y2 + Mc[i, 3, 3] * y3
+                  + Mc[i, 3, 4] * y4 + Mc[i, 3, 5] * y5)
+            m4 = (Mc[i, 4, 0] * y0 + Mc[i, 4, 1] * y1 + Mc[i, 4, 2] * y2 + Mc[i, 4, 3] * y3
+                  + Mc[i, 4, 4] * y4 + Mc[i, 4, 5] * y5)
+            m5 = (Mc[i, 5, 0] * y0 + Mc[i, 5, 1] * y1 + Mc[i, 5, 2] * y2 + Mc[i, 5, 3] * y3
+                  + Mc[i, 5, 4] * y4 + Mc[i, 5, 5] * y5)
+            g0, g1, g2, n0, n1, n2 = _fx_scalar(E, tree.r, i, m0, m1, m2, m3, m4, m5)
+            Mc[p, 0, c] += g0
+            Mc[p, 1, c] += g1
+            Mc[p, 2, c] += g2
+            Mc[p, 3, c] += n0
+            Mc[p, 4, c] += n1
+            Mc[p, 5, c] += n2
+
+
+@njit(**_OPTS)
+def _added_mass_joint_loads(tree, E, ma, rho, a, Ab, Fb, tau):
+    """Joint torques ``tau`` (n_j,) less the joint rows of the added-mass generalized force
+    of the fuselage acceleration ``a`` (6,): ``-sum_b J_b^T rho M_a,b X_b0 a`` (scratch
+    ``Ab``, ``Fb`` (n_b, 6) are overwritten)."""
+    nb = tree.mass.shape[0]
+    for x in range(6):
+        Ab[0, x] = a[x]
+    for i in range(1, nb):
+        p = tree.parent[i]
+        Ab[i, 0], Ab[i, 1], Ab[i, 2], Ab[i, 3], Ab[i, 4], Ab[i, 5] = _mx6(
+            E, tree.r, i, Ab[p, 0], Ab[p, 1], Ab[p, 2], Ab[p, 3], Ab[p, 4], Ab[p, 5])
+    for i in range(nb):
+        for r_ in range(6):
+            t = 0.0
+            for c in range(6):
+                t += ma[i, r_, c] * Ab[i, c]
+            Fb[i, r_] = -rho * t
+    for i in range(nb - 1, 0, -1):
+        g = tree.s[i, 0] * Fb[i, 3] + tree.s[i, 1] * Fb[i, 4] + tree.s[i, 2] * Fb[i, 5]
+        tau[i - 1] -= g
+        _fx_add_rows(E, tree.r, i, Fb, i, Fb, tree.parent[i])
 
 
 def _evaluate_py(t, x, u, P, W, xdot, aux):
@@ -232,7 +365,8 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
     :mod:`ornithopter.multibody.kernels` (Featherstone 2008, ch. 5-6, 9), called with the
     workspace ``W``; nothing is allocated (unless a regression surface is active).
     """
-    E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext = W
+    (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
+     A0, Mc) = W
     tree = P.tree
     nb = tree.mass.shape[0]
     nj = nb - 1
@@ -297,6 +431,11 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
         for c in range(6):
             Fw[i, c] = 0.0
     aero_wrenches_add_k(P.aero, V, wind_b, rho, phase, wa, wr_, Fw)
+    added = P.added_mass.shape[0] > 0
+    if added:
+        # added mass, the part known before the solve: wrenches -M_a A0 at zero fuselage
+        # acceleration, and the composite M_a of the tree at the fuselage (module notes)
+        _added_mass_known(tree, E, P.added_mass, rho, v, vd, V, A0, Mc, Fw)
     # generalized aerodynamic force sum_b J_b^T w_b (force transforms, tip to root)
     for i in range(nb - 1, 0, -1):
         ext[5 + i] = tree.s[i, 0] * Fw[i, 3] + tree.s[i, 1] * Fw[i, 4] + tree.s[i, 2] * Fw[i, 5]
@@ -308,6 +447,10 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
     _rnea_core_i(tree, E, q0, q1, q2, q3, v, vd, 1.0, V, A, F, b, True)
     for c in range(6):
         rhs[c] = ext[c] - b[c]
+    if added:
+        for r_ in range(6):
+            for c in range(6):
+                M[r_, c] += Mc[0, r_, c]
     ok = _cholesky_solve_i(M, rhs, 6, xdot[7:13], invd)
     if not ok:
         for c in range(6):
@@ -337,6 +480,9 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
             for c in range(6):
                 tq += M[6 + k, c] * xdot[7 + c]
             aux[15 + k] = tq
+        if added:
+            # the added-mass load of the fuselage acceleration on the joints
+            _added_mass_joint_loads(tree, E, P.added_mass, rho, xdot[7:13], A0, Fw, aux[15:])
 
 
 _evaluate = njit(**_OPTS)(_evaluate_py)
@@ -523,6 +669,7 @@ class FlightModel:
             except KeyError:
                 raise ModelError(f"vehicle {veh.name!r} has no joint with role {role!r}, "
                                  "which the flapping drive needs") from None
+        am = aero.added_mass(rho=1.0)
         params = FlightParams(
             tree=system.tree,
             aero=aero.tables,
@@ -537,6 +684,7 @@ class FlightModel:
             wind_t0=0.0,
             wind_dt=1.0,
             wind=_ro(np.zeros((1, 3))),
+            added_mass=_ro(am) if np.any(am != 0.0) else _NO_ADDED_MASS,
         )
         object.__setattr__(self, "system", system)
         object.__setattr__(self, "aero", aero)
