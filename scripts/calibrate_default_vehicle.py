@@ -38,7 +38,7 @@ import re
 import sys
 import tempfile
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,12 +62,39 @@ TARGET_INERTIA_CHANGE = 0.536  # [-] [book]
 TOTAL_MASS = 0.45  # [kg] [trans]
 TOLERANCE = 0.20
 N_PHASE = 240  # stroke samples (even: includes the extremes of a pure cosine stroke)
+TARGET_PITCH_RATE = 5.62  # [rad/s] [book] amplitude in trimmed level flight (gyro q)
+TARGET_HEAVE_ACCEL = 46.1  # [m/s^2] [book] amplitude (accelerometer z at the IMU)
+TRIM_AIRSPEED = 8.0  # [m/s] the default level trim (periodic_trim.DEFAULT_AIRSPEED)
+#: what the flight stage reaches (this calibration; the check asserts these within 3 %)
+ACHIEVED_PITCH_RATE = 5.307  # [rad/s]
+ACHIEVED_HEAVE_ACCEL = 46.08  # [m/s^2]
+
+#: Flight-stage design variable solved for (initial guess, lower, upper bound): the sail's
+#: tip twist amplitude over the stroke [rad] (the nose-down twist in the downstroke and
+#: nose-up twist in the upstroke of the membrane sail, growing linearly from the root;
+#: aero/strip.py). It sets how much of the flapping-induced angle-of-attack swing the
+#: sail sheds: more twist keeps the outer wing attached over more of the stroke (more
+#: thrust per stroke at high frequency), and the trim's frequency and lift oscillation
+#: follow. Bound: up to 0.8 rad (46 deg) at the tip: the Slow Hawk's outboard sail is held
+#: only by the leading-edge spar and the diagonal spar from the aft fuselage, and
+#: flapping membrane wings are reported to twist by several tens of degrees at the tip.
+FLIGHT_VARIABLES: dict[str, tuple[float, float, float]] = {
+    "twist_amplitude": (0.75, 0.3, 0.8),
+}
 
 # ----------------------------------------------------------------------------- geometry
 # All [est] unless tagged; metres, in the "build frame": origin midway between the two
 # wing hinges, FRD axes. The reference shift to the composite CoM is applied at the end.
 SEMI_SPAN_WING = 0.60  # hinge to tip [m]: 2 (0.01 + 0.60) = 1.22 m span [book]
 HINGE_Y = 0.01  # wing hinge offset from the centre line [m]
+#: wing hinge station along the keel [m] (build frame; flight stage, see the module
+#: docstring): the wings sit 0.06 m aft of the fuselage items' build origin, so the
+#: composite CoM lies ahead of the wing's force and inertia centres (nose-heavy, as
+#: flapping-wing models are built); the largest station for which the level trim exists
+WING_HINGE_X = -0.08
+#: IMU (and avionics package) location from the reference point, fuselage axes [m]
+#: (flight stage): under the wing's trailing half, inside the fuselage
+IMU_LOCATION = (-0.08, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -268,8 +295,12 @@ def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
                   imu_location=None) -> dict[str, object]:
     """The ``[cal]`` values of the TOML for design variables ``x``, frame shifted by com_shift.
 
-    Masses and inertias are rounded to 7 significant digits, positions to 1e-7 m; the
-    fuselage mass is what the rounded others leave of the total, so the total is exact.
+    ``x`` holds the mass-stage variables (``DESIGN_VARIABLES``) and the flight-stage ones
+    (``FLIGHT_VARIABLES``). Masses and inertias are rounded to 7 significant digits,
+    positions to 1e-7 m; the fuselage mass is what the rounded others leave of the total,
+    so the total is exact. ``imu_location`` [m] is given from the reference point (the
+    composite CoM at mean stroke; default ``IMU_LOCATION``); the avionics package is
+    centred on it.
     """
     wm = _r(WING_MASS)
     tail_m = _r(TAIL_MASS)
@@ -278,10 +309,11 @@ def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
     left = mirror_y(right)
     tail = tail_plate()
     shift = np.asarray(com_shift, float)
-    avionics = None if imu_location is None else np.asarray(imu_location, float) + shift
-    fus = fuselage(fus_m, avionics_centre=avionics)
-    hinge = np.array([0.0, HINGE_Y, 0.0])
+    imu = np.asarray(IMU_LOCATION if imu_location is None else imu_location, float)
+    fus = fuselage(fus_m, avionics_centre=imu + shift)
+    hinge = np.array([WING_HINGE_X, HINGE_Y, 0.0])
     pos = 7
+    twist = _r(x["twist_amplitude"], 4)
     return {
         "stroke.amplitude": _r(x["stroke_amplitude"], 6),
         "stroke.mean": _r(x["stroke_mean"], 6),
@@ -295,12 +327,15 @@ def design_values(x: Mapping[str, float], *, com_shift=(0.0, 0.0, 0.0),
         "bodies[2].mass": wm,
         "bodies[2].com": _rv(left.com, decimals=pos),
         "bodies[2].inertia": _rv(left.inertia),
-        "bodies[2].joint.origin": _rv(np.array([0.0, -HINGE_Y, 0.0]) - shift, decimals=pos),
+        "bodies[2].joint.origin": _rv(hinge * [1.0, -1.0, 1.0] - shift, decimals=pos),
         "bodies[3].joint.origin": _rv(np.array([TAIL_HINGE_X, 0.0, 0.0]) - shift,
                                       decimals=pos),
         "bodies[4].mass": tail_m,
         "bodies[4].com": _rv(tail.com, decimals=pos),
         "bodies[4].inertia": _rv(tail.inertia),
+        "surfaces.wing_right.twist_amplitude": twist,
+        "surfaces.wing_left.twist_amplitude": twist,
+        "sensors.imu.location": _rv(imu, decimals=pos),
     }
 
 
@@ -329,13 +364,18 @@ def _split_comment(rest: str) -> tuple[str, str]:
 def rewrite_toml(text: str, values: Mapping[str, object]) -> str:
     """Replace the values of the ``[cal]``-tagged keys in ``text``, keeping all else.
 
-    Only keys in [stroke], [[bodies]] and [bodies.joint] are touched; every ``[cal]`` line
-    there must have a value in ``values`` and every value must find its line.
+    Only keys in [stroke], [[bodies]], [bodies.joint] and the [[surfaces]] / [[sensors]]
+    entries named in ``values`` (paths ``surfaces.<name>.<key>``, ``sensors.<name>.<key>``;
+    the entry's ``name`` line must precede its ``[cal]`` lines) are touched; every
+    ``[cal]`` line there must have a value in ``values`` and every value must find its line.
     """
     out = []
     ctx: str | None = None
     n_body = -1
     done = set()
+    pending: str | None = None  # a [[surfaces]] / [[sensors]] entry before its name line
+    owned = {k.split(".")[0] + "." + k.split(".")[1] for k in values
+             if k.split(".")[0] in ("surfaces", "sensors")}
     for line in text.splitlines(keepends=True):
         body = line.rstrip("\n")
         head = _HEADER.match(body)
@@ -350,9 +390,19 @@ def rewrite_toml(text: str, values: Mapping[str, object]) -> str:
                 ctx = "stroke"
             else:
                 ctx = None  # sections this script does not own
+            pending = name if head.group(1) == "[[" and name in ("surfaces", "sensors") \
+                else None
             out.append(line)
             continue
         key = _KEY.match(body)
+        if pending is not None and key and key.group(2) == "name":
+            m = re.match(r'\s*"([^"]*)"', key.group(4))
+            entry = f"{pending}.{m.group(1)}" if m else None
+            ctx = entry if entry in owned else None
+            pending = None
+        elif pending is not None and key and "[cal]" in body and any(
+                k.startswith(pending + ".") for k in owned):
+            raise ValueError(f"{pending}: a [cal] line before the entry's name line")
         if ctx is not None and key and "[cal]" in body:
             path = f"{ctx}.{key.group(2)}"
             value, comment = _split_comment(key.group(4))
@@ -410,6 +460,99 @@ def fk_mass_properties(veh: Vehicle, theta: np.ndarray) -> MassElement:
     return combine(parts)
 
 
+# ----------------------------------------------------------------------------- flight
+def phase_averaged_amplitude(t, x, period: float, *, n_phase: int, t0: float = 0.0) -> float:
+    """Half the peak-to-peak of the phase-averaged waveform of ``x`` over one stroke.
+
+    The samples are assigned to the nearest of ``n_phase`` equally spaced stroke phases
+    ((t - t0) / period modulo 1) and averaged per phase (the ensemble average over the
+    strokes, SPEC.md section 2); the amplitude is (max - min) / 2 of that waveform.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Times [s], on the phase grid t0 + (k + j / n_phase) period.
+    x : array_like, shape (N,)
+        Signal [unit].
+    period : float
+        Stroke period [s].
+    n_phase : int
+        Phase points per stroke.
+    t0 : float
+        Time of phase 0 [s].
+
+    Returns
+    -------
+    float
+        Amplitude [unit].
+
+    Raises
+    ------
+    ValueError
+        Samples off the phase grid, or a phase point without samples.
+    """
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+    if t.shape != x.shape or t.ndim != 1 or not (period > 0 and n_phase >= 2):
+        raise ValueError("t and x must be 1-D of one length, period > 0, n_phase >= 2")
+    pos = (t - t0) / period * n_phase
+    k = np.rint(pos)
+    if np.abs(pos - k).max() > 1e-6:
+        raise ValueError("samples off the stroke-phase grid")
+    j = np.mod(k.astype(np.int64), n_phase)
+    count = np.bincount(j, minlength=n_phase)
+    if np.any(count == 0):
+        raise ValueError(f"{int(np.sum(count == 0))} stroke phases have no samples")
+    wave = np.bincount(j, weights=x, minlength=n_phase) / count
+    return 0.5 * float(wave.max() - wave.min())
+
+
+@dataclass(frozen=True)
+class FlightFigures:
+    """The flight-calibration figures of a vehicle's level trim.
+
+    Attributes
+    ----------
+    pitch_rate : float
+        Pitch-rate amplitude (noise-free gyro y) [rad/s].
+    heave_accel : float
+        Heave-acceleration amplitude (noise-free accelerometer z at the IMU) [m/s^2].
+    trim : object
+        The :class:`ornithopter.linear.periodic_trim.PeriodicTrim` they come from.
+    """
+
+    pitch_rate: float
+    heave_accel: float
+    trim: object
+
+
+def flight_figures(veh: Vehicle, *, guess=None, airspeed: float = TRIM_AIRSPEED
+                   ) -> FlightFigures:
+    """Trim ``veh`` in level flight and measure the two amplitudes as SPEC.md defines them.
+
+    The trimmed orbit is periodic, so its one-stroke waveform is its phase average; the
+    channels are the noise-free IMU outputs the trim adds to its orbit log (gyro and
+    specific force at the IMU location of the vehicle's sensors section).
+    """
+    import ornithopter as orn
+
+    tr = orn.trim(orn.FlightModel(veh), airspeed=airspeed, guess=guess)
+    o = tr.orbit
+    t = o.t[:-1]  # the last sample is phase 1 = phase 0 of the next stroke
+    n = tr.n_steps
+
+    def amp(ch: str) -> float:
+        return phase_averaged_amplitude(t, o[ch][:-1], tr.period, n_phase=n, t0=float(o.t[0]))
+
+    return FlightFigures(amp("gyro_y"), amp("acc_z"), tr)
+
+
+def flight_residuals(fig: FlightFigures) -> np.ndarray:
+    """Relative misses of the two flight targets."""
+    return np.array([fig.pitch_rate / TARGET_PITCH_RATE - 1.0,
+                     fig.heave_accel / TARGET_HEAVE_ACCEL - 1.0])
+
+
 # ----------------------------------------------------------------------------- calibrate
 @dataclass(frozen=True)
 class CalibrationResult:
@@ -421,6 +564,7 @@ class CalibrationResult:
     vehicle: Vehicle
     variation: StrokeMassVariation
     com_at_mean_stroke: np.ndarray
+    flight: FlightFigures | None = None
 
 
 def imu_location_from_text(text: str) -> np.ndarray | None:
@@ -433,18 +577,27 @@ def imu_location_from_text(text: str) -> np.ndarray | None:
     return None
 
 
+def flight_design_from_text(text: str) -> dict[str, float]:
+    """The flight-stage variables as the file has them (the start of the flight solve)."""
+    import tomllib
+
+    for surf in tomllib.loads(text).get("surfaces", []):
+        if surf.get("name") == "wing_right" and "twist_amplitude" in surf:
+            return {"twist_amplitude": float(surf["twist_amplitude"])}
+    return {n: v[0] for n, v in FLIGHT_VARIABLES.items()}
+
+
 def build(text: str, x: Mapping[str, float]) -> tuple[str, Vehicle, dict[str, object]]:
     """TOML text and Vehicle for design ``x``, with the reference at the mean-stroke CoM.
 
-    The reference shift c and the avionics position (at the IMU, whose location the file
-    gives relative to the reference) depend on each other; the fixed point is found by
+    The reference shift c and the avionics position (at the IMU, whose location is given
+    relative to the reference) depend on each other; the fixed point is found by
     iteration (contraction factor = avionics mass / total mass, about 0.1).
     """
     planform = planform_from_text(text)
-    imu = imu_location_from_text(text)
     c = np.zeros(3)
     for _ in range(50):
-        values = design_values(x, com_shift=c, planform=planform, imu_location=imu)
+        values = design_values(x, com_shift=c, planform=planform)
         veh = vehicle_from_text(rewrite_toml(text, values))
         residual = com_at_mean_stroke(veh)
         if np.abs(residual).max() < 2e-7:  # the file rounds positions to 1e-7 m
@@ -470,15 +623,19 @@ TARGETS: dict[str, Callable[[StrokeMassVariation], float]] = {
 }
 
 
-def calibrate(text: str) -> CalibrationResult:
-    """Solve the design variables for the targets and return the rewritten text."""
+def calibrate_mass(text: str, flight: Mapping[str, float]) -> dict[str, float]:
+    """Mass stage: stroke amplitude and mean dihedral for the two mass-property targets.
+
+    The flight-stage variables (``flight``) do not enter the mass properties; the wing
+    station and the IMU location (module constants) do.
+    """
     names = list(DESIGN_VARIABLES)
     x0 = np.array([DESIGN_VARIABLES[n][0] for n in names])
     lo = np.array([DESIGN_VARIABLES[n][1] for n in names])
     hi = np.array([DESIGN_VARIABLES[n][2] for n in names])
 
     def fun(x: np.ndarray) -> np.ndarray:
-        _, veh, _ = build(text, dict(zip(names, x)))
+        _, veh, _ = build(text, {**dict(zip(names, x)), **flight})
         return residuals(stroke_variation(veh, n_phase=60))
 
     # the file rounds values to 6-7 digits: difference steps of 1e-4 (relative) see through it
@@ -486,7 +643,69 @@ def calibrate(text: str) -> CalibrationResult:
                         ftol=1e-10)
     if not sol.success or np.abs(sol.fun).max() > 1e-3:
         print(f"warning: calibration residuals {sol.fun} ({sol.message})", file=sys.stderr)
-    design = {n: float(v) for n, v in zip(names, sol.x)}
+    return {n: float(v) for n, v in zip(names, sol.x)}
+
+
+def calibrate_flight(text: str, mass: Mapping[str, float], start: Mapping[str, float], *,
+                     tol: float = 0.005, max_iter: int = 10,
+                     verbose: bool = False) -> dict[str, float]:
+    """Flight stage: the sail's tip twist amplitude for the heave-acceleration target.
+
+    Secant iteration on the twist for heave amplitude = 46.1 m/s^2, each trim started
+    from the previous orbit (continuation); a step whose trim does not converge is halved
+    back toward the last converged point. Stops at |miss| < ``tol`` (relative).
+    """
+    from ornithopter.errors import TrimError
+
+    name = "twist_amplitude"
+    lo, hi = FLIGHT_VARIABLES[name][1:]
+
+    def evaluate(x: float, guess):
+        _, veh, _ = build(text, {**mass, name: x})
+        fig = flight_figures(veh, guess=guess)
+        if verbose:
+            print(f"  flight: {name} = {x:.5f}: q {fig.pitch_rate:.3f} rad/s, heave "
+                  f"{fig.heave_accel:.3f} m/s^2, f {fig.trim.frequency:.3f} Hz", file=sys.stderr)
+        return fig.heave_accel / TARGET_HEAVE_ACCEL - 1.0, fig
+
+    h = 0.02  # first secant step [rad]
+    x0 = float(np.clip(start[name], lo, hi))
+    g0, fig0 = evaluate(x0, None)
+    if abs(g0) < tol:
+        return {name: _r(x0, 4)}
+    x1 = float(np.clip(x0 - h * np.sign(g0), lo, hi))
+    g1, fig1 = evaluate(x1, fig0.trim)
+    for _ in range(max_iter):
+        if abs(g1) < tol:
+            break
+        slope = (g1 - g0) / (x1 - x0) if x1 != x0 else 0.0
+        step = -g1 / slope if slope > 0 else -h * np.sign(g1)
+        step = float(np.clip(step, -2 * h, 2 * h))
+        for _half in range(5):
+            x2 = float(np.clip(x1 + step, lo, hi))
+            try:
+                g2, fig2 = evaluate(x2, fig1.trim)
+                break
+            except TrimError:
+                step *= 0.5
+        else:
+            break
+        if x2 == x1:  # at a bound
+            break
+        x0, g0, x1, g1, fig1 = x1, g1, x2, g2, fig2
+    return {name: _r(x1, 4)}
+
+
+def calibrate(text: str, *, flight: bool = True, verbose: bool = False) -> CalibrationResult:
+    """Solve both stages and return the rewritten text.
+
+    With ``flight=False`` the flight-stage values are taken from ``text`` (no flight
+    solve, no trim): the mass stage alone, as the file's check of its [cal] values.
+    """
+    start = flight_design_from_text(text)
+    mass = calibrate_mass(text, start)
+    fl = calibrate_flight(text, mass, start, verbose=verbose) if flight else start
+    design = {**mass, **fl}
     out, veh, values = build(text, design)
     variation = stroke_variation(veh)
     return CalibrationResult(design, values, out, veh, variation, com_at_mean_stroke(veh))
@@ -509,6 +728,7 @@ def report(result: CalibrationResult) -> str:
     v = result.variation
     lines = ["design:"]
     lines += [f"  {k} = {x:.6g}" for k, x in result.design.items()]
+    lines.append(f"  wing_hinge_x = {WING_HINGE_X} m (build frame), IMU at {IMU_LOCATION} m")
     lines.append("targets (achieved / target, +-20 %):")
     lines.append(f"  CoM excursion   {v.com_excursion:.4f} m / {TARGET_COM_EXCURSION} m")
     lines.append(f"  inertia change  {v.inertia_change.max():.4f} / {TARGET_INERTIA_CHANGE}"
@@ -516,7 +736,21 @@ def report(result: CalibrationResult) -> str:
     lines.append(f"  total mass      {result.vehicle.total_mass:.6f} kg / {TOTAL_MASS} kg")
     lines.append("  CoM at mean stroke " + " ".join(f"{c:+.2e}" for c in
                                                    result.com_at_mean_stroke) + " m")
+    fig = result.flight
+    if fig is not None:
+        tr = fig.trim
+        lines.append(f"  pitch rate      {fig.pitch_rate:.3f} rad/s / {TARGET_PITCH_RATE} rad/s")
+        lines.append(f"  heave accel     {fig.heave_accel:.3f} m/s^2 / {TARGET_HEAVE_ACCEL} m/s^2")
+        lines.append(f"  level trim at {tr.airspeed} m/s: f = {tr.frequency:.3f} Hz, " + ", ".join(
+            f"{k} {x:.4f}" for k, x in tr.controls.items())
+            + f", mean alpha {float(np.mean(tr.orbit['alpha'][:-1])):.4f} rad")
     return "\n".join(lines)
+
+
+def _flight_ok(fig: FlightFigures) -> bool:
+    """The flight figures reproduce what this calibration recorded (within 3 %)."""
+    return bool(abs(fig.pitch_rate / ACHIEVED_PITCH_RATE - 1.0) <= 0.03
+                and abs(fig.heave_accel / ACHIEVED_HEAVE_ACCEL - 1.0) <= 0.03)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -526,15 +760,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--file", type=Path, default=TOML_PATH, help="vehicle TOML to rewrite")
     args = parser.parse_args(argv)
     text = args.file.read_text(encoding="utf-8")
-    result = calibrate(text)
+    result = calibrate(text, flight=not args.check, verbose=not args.check)
+    # the flight figures of the final vehicle, trimmed from the library's own start
+    result = replace(result, flight=flight_figures(result.vehicle))
     print(report(result))
     ok = bool(np.all(np.abs(residuals(result.variation)) <= TOLERANCE))
     if not ok:
-        print("error: targets not met", file=sys.stderr)
+        print("error: mass-property targets not met", file=sys.stderr)
         return 1
+    miss = flight_residuals(result.flight)
+    for name, m in zip(("pitch rate", "heave accel"), miss):
+        if abs(m) > TOLERANCE:
+            print(f"note: {name} misses the book's figure by {100 * m:+.1f} % (module "
+                  "docstring: why)")
     if args.check:
         if result.text != text:
             print("error: the file differs from the calibration (re-run without --check)",
+                  file=sys.stderr)
+            return 1
+        if not _flight_ok(result.flight):
+            print("error: the flight figures differ from ACHIEVED_* (re-run the calibration)",
                   file=sys.stderr)
             return 1
         print("file is calibrated")
@@ -544,9 +789,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rewrote {args.file}")
     else:
         print("file already calibrated")
+    if not _flight_ok(result.flight):
+        print("note: update ACHIEVED_PITCH_RATE / ACHIEVED_HEAVE_ACCEL to the figures above")
     return 0
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -240,7 +240,7 @@ def test_calibration_script_meets_targets_from_the_file():
     """The script run on the file meets the targets and agrees with the file to rounding."""
     cal = _load_script()
     text = TOML.read_text(encoding="utf-8")
-    result = cal.calibrate(text)
+    result = cal.calibrate(text, flight=False)  # the mass stage (flight: test_flight_calibration)
     assert np.abs(cal.residuals(result.variation)).max() < 1e-3
     assert result.vehicle.total_mass == pytest.approx(0.45, rel=1e-9)
     np.testing.assert_allclose(result.com_at_mean_stroke, 0.0, atol=1e-6)

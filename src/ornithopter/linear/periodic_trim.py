@@ -42,6 +42,7 @@ model, SPEC §7; Deng, Schenato & Sastry 2006 averaging of flapping flight).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -616,6 +617,11 @@ def trim(model: FlightModel, *, airspeed: float | None = None, climb: float = 0.
     """Periodic trim of steady mean flight (straight and level, climbing or turning).
 
     Newton/Levenberg–Marquardt shooting over one stroke (module docstring; SPEC §7).
+    Single shooting from the averaged trim can fail when the orbit is far from the
+    cycle-mean state (large inertial and aerodynamic oscillations, a strongly unstable
+    pitch motion); without an explicit ``guess``, a failed single-shooting solve is
+    therefore retried by two-segment multiple shooting (better conditioned), whose orbit
+    then starts the single-shooting solve again (the result is a single-shooting trim).
 
     Parameters
     ----------
@@ -658,6 +664,31 @@ def trim(model: FlightModel, *, airspeed: float | None = None, climb: float = 0.
     ModelError
         Bad arguments.
     """
+    options = dict(airspeed=airspeed, climb=climb, turn_rate=turn_rate, altitude=altitude,
+                   symmetric=symmetric, n_steps=n_steps, tol=tol, max_iter=max_iter,
+                   fd_step=fd_step)
+    t_wall = time.perf_counter()
+    try:
+        return _trim(model, segments=segments, guess=guess, **options)
+    except TrimError as exc:
+        if guess is not None or segments != 1 or isinstance(n_steps, bool) \
+                or not isinstance(n_steps, int) or n_steps % 2:
+            raise
+        first = exc
+    try:
+        start = _trim(model, segments=2, guess=None, **options)
+        tr = _trim(model, segments=1, guess=start, **options)
+    except TrimError:
+        raise first from None
+    return dataclasses.replace(tr, wall_time=time.perf_counter() - t_wall,
+                               iterations=start.iterations + tr.iterations)
+
+
+def _trim(model: FlightModel, *, airspeed: float | None, climb: float, turn_rate: float,
+          altitude: float, symmetric: bool | None, segments: int, n_steps: int,
+          guess: PeriodicTrim | AveragedTrim | None, tol: float, max_iter: int,
+          fd_step: float) -> PeriodicTrim:
+    """One shooting solve of :func:`trim` (same arguments)."""
     t_wall = time.perf_counter()
     model = _check_model(model)
     V = DEFAULT_AIRSPEED if airspeed is None else _finite("airspeed", airspeed, lo=0.5)
