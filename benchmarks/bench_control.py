@@ -1,9 +1,11 @@
 """Benchmark: feedback design about the periodic trim and closed-loop nonlinear flight.
 
-Cases: the three designs of :mod:`ornithopter.control.design` (wall time each); one second
+Cases: the four designs of :mod:`ornithopter.control.design` (wall time each); one second
 of closed-loop flight (20 samples per stroke, ZOH, delay) against the open-loop
 ``orn.simulate`` of the same second on the same RK4 grid (peer: the overhead of the
-sampled loop, one compiled RK4 call per constant-input interval).
+sampled loop — one compiled controller step and one compiled RK4 call per constant-input
+interval), for state feedback (periodic LQR) and for output feedback (periodic LQG: avionics
+measurement, one RHS evaluation for the specific force, filter update).
 
 Run: ``python benchmarks/bench_control.py`` (prints a JSON dict).
 """
@@ -37,24 +39,33 @@ def run() -> dict:
     ltp = linearize(model, tr)
     results = []
     designs = {}
-    for kind in ("lqr", "periodic", "filtered"):
+    for kind in ("lqr", "periodic", "filtered", "periodic_lqg"):
         t, designs[kind] = _best(lambda k=kind: design(model, tr, ltp, k), repeat=2)
         results.append({"case": f"design {kind}", "value": t, "unit": "s", "peer": None,
                         "ratio": None, "target": "< 5 s"})
     T = tr.period
     duration = round(1.0 / T) * T
-    fb = designs["periodic"].feedback
-    simulate_closed_loop(model, fb, T, trim=tr)  # warm
-    t_cl, _ = _best(lambda: simulate_closed_loop(model, fb, duration + 1e-9, trim=tr))
-    t_ol, _ = _best(lambda: orn.simulate(model, duration, controls=tr.controls,
-                                         x0=tr.state0, dt=T / 100, sensors=False))
-    results.append({"case": f"closed loop {duration:.3f} s flight (periodic LQR, "
-                            f"{20 / T:.0f} Hz)", "value": t_cl, "unit": "s",
-                    "peer": "orn.simulate open loop, same grid", "ratio": t_cl / t_ol,
-                    "target": "ratio < 3"})
+    def open_loop():
+        return orn.simulate(model, duration, controls=tr.controls, x0=tr.state0, dt=T / 100,
+                            sensors=False)
+
+    open_loop()
+    for kind, target in (("periodic", "ratio <= 1.5"), ("periodic_lqg", "report")):
+        fb = designs[kind].feedback
+        simulate_closed_loop(model, fb, T, trim=tr)  # warm
+        # back to back, best of 5 each, on the same grid (shared machine: ratios only)
+        t_cl, _ = _best(lambda fb=fb: simulate_closed_loop(model, fb, duration + 1e-9,
+                                                           trim=tr), repeat=5)
+        t_ol, _ = _best(open_loop, repeat=5)
+        what = "state feedback" if kind == "periodic" else "output feedback, avionics + filter"
+        results.append({"case": f"closed loop {duration:.3f} s flight ({kind}, {what}, "
+                                f"{20 / T:.0f} Hz)", "value": t_cl, "unit": "s",
+                        "peer": "orn.simulate open loop, same grid", "ratio": t_cl / t_ol,
+                        "target": target})
     return {"name": "control", "results": results,
-            "notes": "default vehicle, level trim at 8 m/s, 100 RK4 steps per stroke; best "
-                     "of 3 (designs: of 2) on a shared 2-core machine"}
+            "notes": "default vehicle, level trim, 100 RK4 steps per stroke; closed loop and "
+                     "open loop best of 5 back to back (designs: best of 2) on a shared "
+                     "2-core machine"}
 
 
 if __name__ == "__main__":

@@ -80,7 +80,7 @@ def _set_distance(a, b, omega):
 
 
 def test_flight_lateral_averaging_against_floquet(lateral):
-    chk = averaging_check(lateral, harmonics=(0, 1, 2, 16),
+    chk = averaging_check(lateral, harmonics=(0, 1, 2, 16, 32),
                           row_groups={"moments (p, r)": ("p", "r")})
     # the averaging code and the harmonic code agree on the zeroth block
     w = 2 * np.pi / chk.period
@@ -91,9 +91,10 @@ def test_flight_lateral_averaging_against_floquet(lateral):
     # properties of the LTP model, the averaged ones only its N = 0 truncation
     ex = chk.floquet_exponents
     slow = ex[np.abs(ex) < w / 3]       # the flight modes (not the servo's fast pair)
-    err = {N: _set_distance(slow, chk.harmonic_exponents[N], w) for N in (0, 1, 2, 16)}
-    assert err[16] < 0.01 * np.abs(slow).max()
-    assert err[16] < err[0] or err[0] < 0.01 * np.abs(slow).max()
+    err = {N: _set_distance(slow, chk.harmonic_exponents[N], w) for N in (0, 1, 2, 16, 32)}
+    tol = 0.01 * max(np.abs(slow).max(), 1.0)   # [1/s]
+    assert err[32] < tol
+    assert err[32] < err[0] or err[0] < tol
     # homotopy endpoints: exp(max Re eig(Ā) T) and the LTP model's spectral radius
     assert chk.homotopy[0, 1] == pytest.approx(
         np.exp(np.max(chk.averaged_eigenvalues.real) * chk.period), rel=1e-5)

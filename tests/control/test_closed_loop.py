@@ -43,6 +43,12 @@ def setup():
     return model, tr, ltp, designs
 
 
+def _strokes(rho, drop, *, extra=1, lo=8, hi=80):
+    """Flight length [strokes] for the linear envelope 2 ρ^p to fall below ``drop`` (the
+    vehicle, hence its stroke period and ρ per stroke, may be recalibrated)."""
+    return int(min(hi, max(lo, np.ceil(np.log(drop / 2.0) / np.log(rho)) + extra)))
+
+
 def _dx0(model, **kw):
     names = reduced_names(model)
     d = np.zeros(len(names))
@@ -105,11 +111,12 @@ def test_nonlinear_decay_bounded_by_linear_multipliers(setup, kind):
     model, tr, _, designs = setup
     d = designs[kind]
     assert d.stable and d.spectral_radius < d.open_loop_radius
-    r = simulate_closed_loop(model, d.feedback, 8 * tr.period + 1e-9, trim=tr,
+    n = _strokes(d.spectral_radius, 0.05)
+    r = simulate_closed_loop(model, d.feedback, n * tr.period + 1e-9, trim=tr,
                              dx0=_dx0(model, w=1.0, att_y=0.1))
     scale = np.array([BRYSON[s] for s in d.feedback.states])
     e = r.stroke_error(scale)
-    assert e.size >= 7 and not r.diverged
+    assert e.size >= n - 1 and not r.diverged
     p = np.arange(1, 6)
     assert np.all(e[p] <= 2.0 * d.spectral_radius ** p * e[0] + 1e-3)
     assert e[-1] < 0.15 * e[0]
@@ -122,10 +129,14 @@ def test_designs_beat_open_loop_and_periodic_costs_least(setup):
                                   gains=np.zeros_like(designs["lqr"].feedback.gains),
                                   name="open")
     open_d = dataclasses.replace(designs["lqr"], feedback=open_fb, kind="open")
-    rows, _runs = compare_flight_designs(model, tr, [*ds, open_d], strokes=8)
+    n = _strokes(max(d.spectral_radius for d in ds), 0.05)
+    rows, _runs = compare_flight_designs(model, tr, [*ds, open_d], strokes=n)
     by = {r.kind: r for r in rows}
-    assert by["lqr"].converged and by["periodic"].converged and not by["open"].converged
-    assert by["periodic"].decay_per_stroke < by["open"].decay_per_stroke
+    assert by["lqr"].converged and by["periodic"].converged
+    # the open loop settles slower (it may still settle: the orbit can be stable)
+    for k in ("lqr", "periodic"):
+        assert by[k].decay_per_stroke < by["open"].decay_per_stroke
+        assert by[k].final_error < by["open"].final_error
     # the periodic LQR is optimal for the sampled LTP cost: no other gain costs less
     assert designs["periodic"].cost <= designs["lqr"].cost * (1 + 1e-9)
     # LQR's return-difference guarantee on the averaged model: PM >= 60 deg, infinite GM
@@ -138,7 +149,10 @@ def test_recovers_from_a_gust(setup):
     wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
                          start=T, duration=13 * T, dt=T / N_STEPS)
     d = designs["periodic"]
-    r = simulate_closed_loop(model, d.feedback, 12 * T + 1e-9, trim=tr, wind=wind)
+    n = 4 + _strokes(d.spectral_radius, 0.02)   # the gust lasts about 4 strokes
+    wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
+                         start=T, duration=(n + 1) * T, dt=T / N_STEPS)
+    r = simulate_closed_loop(model, d.feedback, n * T + 1e-9, trim=tr, wind=wind)
     scale = np.array([BRYSON[s] for s in d.feedback.states])
     e = r.stroke_error(scale)
     assert not r.diverged

@@ -47,6 +47,12 @@ def _dx0(model, **kw):
     return d
 
 
+def _strokes(rho, drop, *, extra=1, lo=8, hi=80):
+    """Flight length [strokes] for the linear envelope 2 ρ^p to fall below ``drop`` (the
+    vehicle, hence its stroke period and ρ per stroke, may be recalibrated)."""
+    return int(min(hi, max(lo, np.ceil(np.log(drop / 2.0) / np.log(rho)) + extra)))
+
+
 def _scale(fb):
     return np.array([BRYSON[s] for s in fb.states])
 
@@ -97,7 +103,8 @@ def test_noise_free_estimate_converges_to_the_truth_and_loop_returns(setup):
     model, tr, _, lon = setup
     d = lon
     assert d.stable and d.estimator.stable
-    r = simulate_closed_loop(model, d.feedback, 8 * tr.period + 1e-9, trim=tr,
+    n = _strokes(d.spectral_radius, 0.05)
+    r = simulate_closed_loop(model, d.feedback, n * tr.period + 1e-9, trim=tr,
                              dx0=_dx0(model, w=1.0, att_y=0.1), sensor_errors="none")
     sc = _scale(d.feedback)
     err = np.sqrt(np.mean(((r.estimate - r.deviation) / sc) ** 2, axis=1))
@@ -115,12 +122,13 @@ def test_noise_free_estimate_converges_to_the_truth_and_loop_returns(setup):
 def test_sensor_noise_and_bias_the_loop_rides_out_a_gust(setup):
     model, tr, _, lon = setup
     T = tr.period
+    n = 4 + _strokes(lon.spectral_radius, 0.01)   # the gust lasts about 4 strokes
     wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
-                         start=T, duration=13 * T, dt=T / N_STEPS)
+                         start=T, duration=(n + 1) * T, dt=T / N_STEPS)
     sc = _scale(lon.feedback)
-    exact = simulate_closed_loop(model, lon.feedback, 12 * T + 1e-9, trim=tr, wind=wind,
+    exact = simulate_closed_loop(model, lon.feedback, n * T + 1e-9, trim=tr, wind=wind,
                                  sensor_errors="none")
-    noisy = simulate_closed_loop(model, lon.feedback, 12 * T + 1e-9, trim=tr, wind=wind,
+    noisy = simulate_closed_loop(model, lon.feedback, n * T + 1e-9, trim=tr, wind=wind,
                                  sensor_errors="model", seed=3)
     for r in (exact, noisy):
         e = r.stroke_error(sc)
@@ -129,7 +137,7 @@ def test_sensor_noise_and_bias_the_loop_rides_out_a_gust(setup):
     assert exact.stroke_error(sc)[-1] < 0.01 * exact.stroke_error(sc).max()
     # with noise and biases the loop returns to a band about the orbit set by the sensor
     # errors: no wider than with the same sensors and no gust
-    quiet = simulate_closed_loop(model, lon.feedback, 12 * T + 1e-9, trim=tr,
+    quiet = simulate_closed_loop(model, lon.feedback, n * T + 1e-9, trim=tr,
                                  sensor_errors="model", seed=3)
     band = quiet.stroke_error(sc)[4:].max()
     assert noisy.stroke_error(sc)[-3:].max() < 2.0 * band + 0.01
@@ -165,7 +173,8 @@ def test_lateral_perturbation_returns_to_the_orbit(setup):
         assert "rudder" in d.feedback.inputs and "att_z" in d.feedback.states
         assert d.stable and d.spectral_radius < 1.0
         kw = {"sensor_errors": "none"} if kind == "periodic_lqg" else {}
-        r = simulate_closed_loop(model, d.feedback, 20 * T + 1e-9, trim=tr, dx0=dx0, **kw)
+        n = _strokes(d.spectral_radius, 0.05, extra=2)
+        r = simulate_closed_loop(model, d.feedback, n * T + 1e-9, trim=tr, dx0=dx0, **kw)
         lat = [d.feedback.states.index(s) for s in (*LATERAL_STATES, "att_z")]
         sc = _scale(d.feedback)[lat]
         e = np.sqrt(np.mean((r.stroke_deviation[:, lat] / sc) ** 2, axis=1))

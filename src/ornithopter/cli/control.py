@@ -8,15 +8,21 @@ from pathlib import Path
 
 import typer
 
-_DESIGNS = ("lqr", "periodic", "filtered")
+_DESIGNS = ("lqr", "periodic", "filtered", "periodic_lqg")
 
 
 def register(app: typer.Typer) -> None:
     @app.command()
     def control(
         design: str = typer.Option("periodic", "--design",
-                                   help="Design to fly and plot: lqr | periodic | filtered "
-                                        "(the table always compares all three)."),
+                                   help="Design to fly and plot: lqr | periodic | filtered | "
+                                        "periodic_lqg (output feedback on the avionics; "
+                                        "the table always compares all four)."),
+        axes: str = typer.Option("auto", "--axes",
+                                 help="Controlled axes: auto (longitudinal for the symmetric "
+                                      "trim) | longitudinal | full (adds roll, sideslip, yaw, "
+                                      "heading and the rudder; starts with a lateral "
+                                      "perturbation too)."),
         out: Path = typer.Option(..., "--out", "-o", help="Output folder (created)."),
         airspeed: float | None = typer.Option(None, "--airspeed",
                                               help="Trim airspeed [m/s] (default 8)."),
@@ -34,8 +40,10 @@ def register(app: typer.Typer) -> None:
         vehicle: Path | None = typer.Option(None, "--vehicle", help="Vehicle TOML file."),
         seed: int = typer.Option(0, "--seed", help="Random seed."),
     ) -> None:
-        """Design LQR (averaged model), periodic LQR (lifted LTP) and stroke-filtered LQR,
-        fly them on the nonlinear model from a perturbed trim state, compare them.
+        """Design LQR (averaged model), periodic LQR (lifted LTP), stroke-filtered LQR and
+        periodic LQG (periodic LQR + periodic Kalman filter on the gyro, accelerometer and
+        magnetometer), fly them on the nonlinear model from a perturbed trim state, compare
+        them.
 
         Writes DIR/closed_loop.png, DIR/multipliers.png and DIR/control.json.
 
@@ -44,6 +52,8 @@ def register(app: typer.Typer) -> None:
           ornithopter control --design periodic --out results/
 
           ornithopter control --design lqr --gust 1.5 --strokes 20 --out gust/
+
+          ornithopter control --design periodic_lqg --axes full --out lateral/
         """
         import numpy as np
 
@@ -51,6 +61,8 @@ def register(app: typer.Typer) -> None:
 
         if design not in _DESIGNS:
             raise ModelError(f"--design must be one of {', '.join(_DESIGNS)}, got {design!r}")
+        if axes not in ("auto", "longitudinal", "full"):
+            raise ModelError(f"--axes must be auto, longitudinal or full, got {axes!r}")
         if samples < 2 or 100 % samples:
             raise ModelError(f"--samples must divide 100 (the trim grid), got {samples}")
         if delay_steps < 0 or delay_steps >= 100 // samples:
@@ -85,31 +97,43 @@ def register(app: typer.Typer) -> None:
         tr = run_trim(model, airspeed=airspeed, n_steps=100)
         ltp = linearize(model, tr)
         tau = delay_steps * tr.period / 100
-        designs = [make_design(model, tr, ltp, k, samples_per_stroke=samples, delay=tau)
-                   for k in _DESIGNS]
+        designs = [make_design(model, tr, ltp, k, samples_per_stroke=samples, delay=tau,
+                               axes=axes) for k in _DESIGNS]
         wind = None
         if gust != 0.0:
             wind = discrete_gust(amplitude=gust, gradient_distance=2.0,
                                  airspeed=tr.mean_airspeed, start=2 * tr.period,
                                  duration=(strokes + 1) * tr.period, dt=tr.period / 100)
         typer.echo(f"flying {len(designs)} designs for {strokes} strokes ...")
+        dx0 = None
+        if any("rudder" in d.feedback.inputs for d in designs):
+            from ornithopter.sim.closed_loop import reduced_names
+
+            names = reduced_names(model)
+            dx0 = np.zeros(len(names))
+            for key, val in (("w", 1.0), ("att_y", 0.1), ("v", 1.0), ("att_x", 0.1),
+                             ("r", 0.3)):
+                dx0[names.index(key)] = val
         rows, runs = compare_flight_designs(model, tr, designs, strokes=strokes, wind=wind,
-                                            seed=seed)
+                                            seed=seed, dx0=dx0)
         open_r = designs[0].open_loop_radius
         typer.echo(f"trim {tr.mean_airspeed:.2f} m/s, T = {tr.period:.4f} s; controller "
                    f"{samples / tr.period:.1f} Hz, delay {tau * 1e3:.2f} ms; open-loop "
                    f"spectral radius {open_r:.4f}")
-        head = (f"{'design':<10s}{'stable':>7s}{'rho':>8s}{'cost':>9s}{'GM[dB]':>8s}"
-                f"{'PM[deg]':>9s}{'decay':>8s}{'final':>10s}{'sat':>6s}")
+        head = (f"{'design':<13s}{'stable':>7s}{'rho':>8s}{'cost':>9s}{'GMs[dB]':>8s}"
+                f"{'GM[dB]':>8s}{'PM[deg]':>9s}{'decay':>8s}{'final':>10s}{'sat':>6s}")
         typer.echo(head)
+        typer.echo("  GMs: sampled periodic loop, one plant input at a time; GM, PM: the "
+                   "mean state-feedback gain on the averaged model")
         for r in rows:
-            typer.echo(f"{r.kind:<10s}{'yes' if r.stable_linear else 'no':>7s}"
-                       f"{r.spectral_radius:8.4f}{r.cost:9.3f}{r.gain_margin_db:8.1f}"
+            typer.echo(f"{r.kind:<13s}{'yes' if r.stable_linear else 'no':>7s}"
+                       f"{r.spectral_radius:8.4f}{r.cost:9.3f}"
+                       f"{r.sampled_gain_margin_db:8.1f}{r.gain_margin_db:8.1f}"
                        f"{r.phase_margin_deg:9.1f}{r.decay_per_stroke:8.3f}"
                        f"{r.final_error:10.2e}{r.saturation:6.2f}")
         result = {"trim": {"airspeed": tr.mean_airspeed, "period": tr.period,
                            "controls": dict(tr.controls)},
-                  "samples_per_stroke": samples, "delay": tau, "gust": gust,
+                  "samples_per_stroke": samples, "delay": tau, "gust": gust, "axes": axes,
                   "open_loop_radius": open_r,
                   "designs": [r.__dict__ for r in rows]}
         if dispersions:

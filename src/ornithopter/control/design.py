@@ -49,6 +49,7 @@ from ornithopter.control.averaged import LQRResult, lqr
 from ornithopter.control.estimation import (
     PeriodicKalman,
     PeriodicLQG,
+    lqg_closed_loop,
     measured_plant,
     periodic_lqg,
 )
@@ -84,6 +85,7 @@ __all__ = [
     "disperse_robustness",
     "measurement_model",
     "reduced_plant",
+    "sampled_gain_margins",
     "tail_cramer_rao",
 ]
 
@@ -145,6 +147,10 @@ class FlightDesign:
         Spectral radius of the sampled open loop (controlled states only).
     estimator : PeriodicKalman or None
         ``periodic_lqg``: the periodic Kalman filter (its ``plant`` is ``sampled``).
+    gain_margins : tuple of (float, float)
+        Per input, the factors (g_lo, g_hi) on that plant input between which the sampled
+        periodic closed loop stays stable (the loop broken at the plant input, one input at
+        a time, the controller's model unchanged; :func:`sampled_gain_margins`) [-].
     """
 
     kind: str
@@ -162,6 +168,7 @@ class FlightDesign:
     R: NDArray[np.float64]
     open_loop_radius: float
     estimator: PeriodicKalman | None = None
+    gain_margins: tuple[tuple[float, float], ...] = ()
 
 
 def reduced_plant(ltp: LTPModel, *, states: Sequence[str], inputs: Sequence[str]) -> LTPModel:
@@ -417,10 +424,90 @@ def design(model: FlightModel, trim: Any, ltp: LTPModel,
         fb = SampledFeedback(fb_gains, states, inputs, K, delay=tau, window=window, name=kind)
     rho = float(np.max(np.abs(mu)))
     margins = loop_margins(avg, mean_gain)
-    return FlightDesign(kind=kind, feedback=fb, plant=red, averaged=avg, sampled=sampled,
-                        multipliers=mu, spectral_radius=rho, stable=rho < 1.0, cost=cost,
-                        margins=margins, lqr=lq, Q=Qd, R=Rd,
-                        open_loop_radius=float(np.max(np.abs(mu_open))), estimator=est)
+    d = FlightDesign(kind=kind, feedback=fb, plant=red, averaged=avg, sampled=sampled,
+                     multipliers=mu, spectral_radius=rho, stable=rho < 1.0, cost=cost,
+                     margins=margins, lqr=lq, Q=Qd, R=Rd,
+                     open_loop_radius=float(np.max(np.abs(mu_open))), estimator=est)
+    return dataclasses.replace(d, gain_margins=sampled_gain_margins(d))
+
+
+def _scaled_input(sampled: PeriodicDiscreteSystem, i: int, g: float) -> PeriodicDiscreteSystem:
+    """The sampled plant receiving g times input i (current and delayed input columns of
+    the plant-state rows)."""
+    n = sampled.n_plant_states
+    A = np.array(sampled.A)
+    B = np.array(sampled.B)
+    B[:, :n, i] *= g
+    if sampled.n_states > n:
+        A[:, :n, n + i] *= g
+    return PeriodicDiscreteSystem(A, B, sampled.C, sampled.D, sampled.dt, sampled.state_names,
+                                  sampled.input_names, sampled.output_names, sampled.delay, n)
+
+
+def _scaled_radius(d: FlightDesign, i: int, g: float) -> float:
+    sp = _scaled_input(d.sampled, i, g)
+    K = d.feedback.samples_per_stroke
+    G = np.array(d.feedback.gains)
+    m, nz = G.shape[1], d.sampled.n_states
+    if G.shape[2] < nz:
+        Gz = np.zeros((G.shape[0], m, nz))
+        Gz[:, :, :G.shape[2]] = G
+        G = Gz
+    G = np.broadcast_to(G, (K, m, nz))
+    if d.kind == "periodic_lqg" and d.estimator is not None:
+        cl = lqg_closed_loop(d.sampled, G, d.estimator.update_gains, true_plant=sp)
+        return float(np.abs(cl.multipliers[0]))
+    if d.feedback.window > 1:
+        return stroke_filtered_loop(sp, G, window=d.feedback.window).spectral_radius
+    return float(np.max(np.abs(closed_loop_multipliers(sp, G))))
+
+
+def sampled_gain_margins(d: FlightDesign, *, g_max: float = 100.0, iterations: int = 40
+                         ) -> tuple[tuple[float, float], ...]:
+    """Gain margins of the sampled periodic closed loop, one plant input at a time.
+
+    The plant receives g·u_i instead of u_i (the controller, and for ``periodic_lqg`` its
+    filter, unchanged); g_lo < 1 < g_hi bound the interval of g around 1 with all
+    characteristic multipliers inside the unit circle (bisection on the multipliers of the
+    lifted loop; a sampled, periodic counterpart of the loop-at-a-time gain margin, Skogestad
+    & Postlethwaite, *Multivariable Feedback Control*, 2005, §2.4).
+
+    Parameters
+    ----------
+    d : FlightDesign
+    g_max : float
+        Largest factor tried (reported as inf when still stable there).
+    iterations : int
+        Bisection steps (on log g).
+
+    Returns
+    -------
+    tuple of (g_lo, g_hi)
+        (nan, nan) for every input when the nominal loop is unstable.
+    """
+    m = len(d.feedback.inputs)
+    if not d.stable:
+        return tuple((float("nan"), float("nan")) for _ in range(m))
+    out = []
+    for i in range(m):
+        if _scaled_radius(d, i, g_max) < 1.0:
+            hi = float("inf")
+        else:
+            a, b = 0.0, math.log(g_max)
+            for _ in range(iterations):
+                c = 0.5 * (a + b)
+                a, b = (c, b) if _scaled_radius(d, i, math.exp(c)) < 1.0 else (a, c)
+            hi = math.exp(a)
+        if _scaled_radius(d, i, 0.0) < 1.0:
+            lo = 0.0
+        else:
+            a, b = 0.0, 1.0                 # g in (a, b]: a unstable, b stable
+            for _ in range(iterations):
+                c = 0.5 * (a + b)
+                a, b = (a, c) if _scaled_radius(d, i, c) < 1.0 else (c, b)
+            lo = b
+        out.append((lo, hi))
+    return tuple(out)
 
 
 def _lqg_cost(lqg: PeriodicLQG, Qz: np.ndarray, Rh: np.ndarray) -> float:
@@ -472,6 +559,9 @@ class DesignRow:
         Bryson-scaled RMS phase-0 error at the last stroke [-].
     saturation : float
         Fraction of samples with a saturated command [-].
+    sampled_gain_margin_db : float
+        Smallest gain margin of the sampled periodic loop over the inputs,
+        min_i min(g_hi, 1 / g_lo) in dB (:func:`sampled_gain_margins`; nan when unstable).
     """
 
     kind: str
@@ -484,6 +574,7 @@ class DesignRow:
     decay_per_stroke: float
     final_error: float
     saturation: float
+    sampled_gain_margin_db: float = float("nan")
 
 
 def _row(d: FlightDesign, r: ClosedLoopResult) -> DesignRow:
@@ -499,8 +590,12 @@ def _row(d: FlightDesign, r: ClosedLoopResult) -> DesignRow:
     pm = min((m.phase_margin for m in d.margins), default=float("inf"))
     gm_db = 20.0 * math.log10(gm) if math.isfinite(gm) and gm > 0 else float(gm)
     sat = float(np.mean(np.any(r.saturated, axis=1))) if r.saturated.size else 0.0
+    sgm = float("nan")
+    if d.gain_margins and d.stable:
+        g = min(min(hi, 1.0 / lo if lo > 0 else float("inf")) for lo, hi in d.gain_margins)
+        sgm = 20.0 * math.log10(g) if math.isfinite(g) else float("inf")
     return DesignRow(d.kind, d.stable, d.spectral_radius, d.cost, gm_db, float(pm), conv,
-                     decay, fin, sat)
+                     decay, fin, sat, sgm)
 
 
 def compare_flight_designs(model: FlightModel, trim: Any, designs: Sequence[FlightDesign], *,

@@ -51,6 +51,7 @@ __all__ = [
     "PeriodicKalman",
     "PeriodicLQG",
     "kalman_riccati_residual",
+    "lqg_closed_loop",
     "measured_plant",
     "periodic_kalman",
     "periodic_lqg",
@@ -302,21 +303,25 @@ class PeriodicLQG:
 
 
 def lqg_closed_loop(plant: PeriodicDiscreteSystem, gains: ArrayLike,
-                    update_gains: ArrayLike) -> PeriodicDiscreteSystem:
+                    update_gains: ArrayLike, *, true_plant: PeriodicDiscreteSystem | None = None
+                    ) -> PeriodicDiscreteSystem:
     """The linear closed loop of a plant with an observer-based controller.
 
     States ζ_k = (z_k, ẑ_{k|k−1}); inputs (w_k, v_k) (process and measurement noise);
-    outputs the true state z_k. With ẑ_{k|k} = ẑ + M_k (y_k − C_k ẑ) and u_k = −G_k ẑ_{k|k}:
+    outputs the true state z_k. With ẑ_{k|k} = (I − M C) ẑ + M C z + M v and
+    u_k = −G_k ẑ_{k|k}, the filter's model (A, B) and the true plant (A_t, B_t):
 
-        z_{k+1} = A z − B G (I − M C) ẑ − B G M C z + w − B G M v,
-        ẑ_{k+1} = A (I − M C) ẑ + A M C z − B G ((I − M C) ẑ + M C z) + (A − B G) M v.
+        z_{k+1} = A_t z + B_t u + w,     ẑ_{k+1} = (A − B G) ẑ_{k|k}.
 
     Parameters
     ----------
     plant : PeriodicDiscreteSystem
-        D_k = 0.
+        The controller's model, D_k = 0.
     gains : array_like, shape (K, m, n) or (m, n)
     update_gains : array_like, shape (K, n, p)
+    true_plant : PeriodicDiscreteSystem, optional
+        The plant the controller flies (same shapes and C); default ``plant``. For margins
+        and robustness (e.g. a gain at the plant's input).
 
     Returns
     -------
@@ -328,18 +333,23 @@ def lqg_closed_loop(plant: PeriodicDiscreteSystem, gains: ArrayLike,
     M = np.asarray(update_gains, dtype=float)
     if M.shape != (K, n, p):
         raise ModelError(f"update_gains must have shape ({K}, {n}, {p}), got {M.shape}")
+    tp = plant if true_plant is None else true_plant
+    if not isinstance(tp, PeriodicDiscreteSystem) or tp.A.shape != plant.A.shape or \
+            tp.B.shape != plant.B.shape:
+        raise ModelError("true_plant must be a PeriodicDiscreteSystem shaped like plant")
     I = np.eye(n)
     A = np.zeros((K, 2 * n, 2 * n))
     B = np.zeros((K, 2 * n, n + p))
     for k in range(K):
         Ak, Bk, Ck, Gk, Mk = plant.A[k], plant.B[k], plant.C[k], G[k], M[k]
+        At, Bt = tp.A[k], tp.B[k]
         F = I - Mk @ Ck
-        A[k, :n, :n] = Ak - Bk @ Gk @ Mk @ Ck
-        A[k, :n, n:] = -Bk @ Gk @ F
+        A[k, :n, :n] = At - Bt @ Gk @ Mk @ Ck
+        A[k, :n, n:] = -Bt @ Gk @ F
         A[k, n:, :n] = (Ak - Bk @ Gk) @ Mk @ Ck
         A[k, n:, n:] = (Ak - Bk @ Gk) @ F
         B[k, :n, :n] = I
-        B[k, :n, n:] = -Bk @ Gk @ Mk
+        B[k, :n, n:] = -Bt @ Gk @ Mk
         B[k, n:, n:] = (Ak - Bk @ Gk) @ Mk
     C = np.broadcast_to(np.hstack([I, np.zeros((n, n))]), (K, n, 2 * n))
     names = plant.state_names + tuple(f"est:{s}" for s in plant.state_names)

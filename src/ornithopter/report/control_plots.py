@@ -33,7 +33,8 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
 def plot_closed_loop_responses(runs: Sequence[Any], *, labels: Sequence[str] | None = None,
                                scale: Sequence[float] | None = None) -> Figure:
     """Closed-loop responses: pitch, pitch rate, airspeed, throttle and elevator against
-    time, and the phase-0 deviation per stroke (log scale).
+    time (pitch, roll, yaw rate, elevator and rudder when a controller commands the rudder),
+    and the phase-0 deviation per stroke (log scale).
 
     Parameters
     ----------
@@ -63,6 +64,10 @@ def plot_closed_loop_responses(runs: Sequence[Any], *, labels: Sequence[str] | N
     panels = (("theta", "pitch θ [rad]"), ("q", "pitch rate q [rad/s]"),
               ("airspeed", "airspeed [m/s]"), ("throttle", "throttle [-]"),
               ("elevator", "elevator [rad]"))
+    if any("rudder" in getattr(r.controller, "inputs", ()) for r in runs):
+        panels = (("theta", "pitch θ [rad]"), ("phi", "roll φ [rad]"),
+                  ("r", "yaw rate r [rad/s]"), ("elevator", "elevator [rad]"),
+                  ("rudder", "rudder [rad]"))
     for r, lab in zip(runs, labels, strict=True):
         for ax, (ch, title) in zip(axs.flat[:5], panels, strict=True):
             if ch in r.log:
