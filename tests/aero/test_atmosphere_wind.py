@@ -143,3 +143,39 @@ def test_wind_validation():
         discrete_gust(amplitude=1.0, gradient_distance=-1.0, airspeed=5.0, duration=1, dt=0.1)
     with pytest.raises(TypeError):
         discrete_gust(1.0, 1.0, 5.0)  # keyword-only
+
+
+def test_dryden_rotary_gusts_match_their_closed_form_spectra():
+    """p_g, q_g, r_g (MIL-F-8785C Table IV) against the analytic one-sided spectra, the
+    translational part is dryden_turbulence's series, and q_g, r_g follow +dw/dx, -dv/dx."""
+    from ornithopter.aero.wind import dryden_rotary_turbulence
+
+    sigma, length, v, dt, span = (1.0, 0.8, 0.5), (30.0, 30.0, 10.0), 5.0, 0.02, 1.2
+    kw = dict(airspeed=v, duration=4000.0, dt=dt, sigma=sigma, length=length)
+    g = dryden_rotary_turbulence(span=span, seed=11, **kw)
+    np.testing.assert_array_equal(g.wind.values, dryden_turbulence(seed=11, **kw).values)
+    assert g.rates.shape == g.wind.values.shape
+    fs = 1.0 / dt
+    for i, (comp, src) in enumerate((("p", 2), ("q", 2), ("r", 1))):
+        w = np.linspace(0.0, 2e4, 2_000_001)
+        phi = dryden_psd(w, sigma=sigma[src], length=length[src], airspeed=v,
+                         component=comp, span=span)
+        var = np.trapezoid(phi, w)
+        assert np.var(g.rates[:, i]) == pytest.approx(var, rel=0.1), comp
+        f, pxx = signal.welch(g.rates[:, i], fs=fs, nperseg=4096)
+        band = (f > 0.05) & (f < 2.0)
+        analytic = 2 * np.pi * dryden_psd(2 * np.pi * f[band], sigma=sigma[src],
+                                          length=length[src], airspeed=v, component=comp,
+                                          span=span)
+        ratio = pxx[band] / analytic
+        assert np.mean(ratio) == pytest.approx(1.0, abs=0.08), comp
+        assert np.all(np.abs(np.log(ratio)) < 0.5), comp
+    # q_g and r_g come from the w and v gusts' own noise: correlated with the along-track
+    # differences +dw/dx and -dv/dx (independent noise would give |corr| ~ 0.002 here)
+    x, h = g.wind.values, 10
+    assert np.corrcoef(g.rates[h:-h, 1], x[2 * h:, 2] - x[:-2 * h, 2])[0, 1] > 0.4
+    assert np.corrcoef(g.rates[h:-h, 2], x[:-2 * h, 1] - x[2 * h:, 1])[0, 1] > 0.4
+    with pytest.raises(ModelError):
+        dryden_rotary_turbulence(span=0.0, seed=1, **kw)
+    with pytest.raises(ModelError):
+        dryden_psd(1.0, sigma=1.0, length=1.0, airspeed=1.0, component="p")

@@ -42,12 +42,14 @@ from ornithopter.aero.model import (
 from ornithopter.aero.sections import SectionCoefficients, helmbold_slope, section_coefficients
 from ornithopter.aero.strip import added_mass_terms_k
 from ornithopter.aero.wind import (
+    DrydenGusts,
     DrydenParameters,
     WindField,
     constant_wind,
     discrete_gust,
     dryden_parameters,
     dryden_psd,
+    dryden_rotary_turbulence,
     dryden_turbulence,
     wind_at_k,
 )
@@ -58,6 +60,7 @@ __all__ = [
     "AeroModel",
     "AeroTables",
     "Atmosphere",
+    "DrydenGusts",
     "DrydenParameters",
     "SectionCoefficients",
     "WindField",
@@ -68,6 +71,7 @@ __all__ = [
     "discrete_gust",
     "dryden_parameters",
     "dryden_psd",
+    "dryden_rotary_turbulence",
     "dryden_turbulence",
     "helmbold_slope",
     "isa",

@@ -22,6 +22,8 @@ Sources
       Phi_v(w) = sigma_v**2 (L_v / (pi V)) (1 + 3 (L_v w / V)**2) / (1 + (L_v w / V)**2)**2
 
   (Phi_w like Phi_v with L_w). Taylor's frozen-turbulence hypothesis at airspeed V.
+  The rotary gusts p_g, q_g, r_g of the same table (:func:`dryden_rotary_turbulence`) are
+  generated alongside, q_g and r_g from the w and v gusts' own noise.
   The series is produced by the exact discrete equivalent of the shaping filters
   (Van Loan 1978, "Computing integrals involving the matrix exponential", IEEE TAC 23(3)),
   started from the stationary covariance, so the samples have exactly the continuous
@@ -40,12 +42,14 @@ from numba import njit
 from ornithopter.errors import ModelError
 
 __all__ = [
+    "DrydenGusts",
     "DrydenParameters",
     "WindField",
     "constant_wind",
     "discrete_gust",
     "dryden_parameters",
     "dryden_psd",
+    "dryden_rotary_turbulence",
     "dryden_turbulence",
     "wind_at3_k",
     "wind_at_k",
@@ -277,7 +281,7 @@ def dryden_parameters(*, altitude: float, wind_20ft: float) -> DrydenParameters:
 
 
 def dryden_psd(omega: np.ndarray, *, sigma: float, length: float, airspeed: float,
-               component: str) -> np.ndarray:
+               component: str, span: float | None = None) -> np.ndarray:
     """One-sided Dryden spectrum Phi(omega) [(m/s)^2 / (rad/s)] (MIL-F-8785C Table IV).
 
     ``omega`` [rad/s]; ``sigma`` [m/s] intensity, ``length`` [m] scale, ``airspeed`` [m/s];
@@ -294,16 +298,31 @@ def dryden_psd(omega: np.ndarray, *, sigma: float, length: float, airspeed: floa
         Scale length [m].
     airspeed : float
         Airspeed [m/s].
-    component : {"u", "v", "w"}
-        Longitudinal, lateral or vertical form.
+    component : {"u", "v", "w", "p", "q", "r"}
+        Longitudinal, lateral or vertical form, or a rotary gust [(rad/s)^2 / (rad/s)]
+        (:func:`dryden_rotary_turbulence`; give sigma_w, L_w for "p" and "q", sigma_v, L_v
+        for "r").
+    span : float, optional
+        Wing span b [m] (rotary components only).
     """
     w = np.asarray(omega, dtype=float)
     x = length * w / airspeed
+    if component in ("p", "q", "r"):
+        if span is None or not (np.isfinite(span) and span > 0):
+            raise ModelError(f"the rotary components need a positive span, got {span!r}")
+        v = airspeed
+        if component == "p":
+            return (sigma**2 * 0.8 * (np.pi * length / (4.0 * span)) ** (1 / 3) / (length * v)
+                    / (1.0 + (4.0 * span * w / (np.pi * v)) ** 2))
+        tc = 4.0 if component == "q" else 3.0
+        base = dryden_psd(w, sigma=sigma, length=length, airspeed=v,
+                          component="w" if component == "q" else "v")
+        return (w / v) ** 2 / (1.0 + (tc * span * w / (np.pi * v)) ** 2) * base
     if component == "u":
         return sigma**2 * 2.0 * length / (np.pi * airspeed) / (1.0 + x**2)
     if component in ("v", "w"):
         return sigma**2 * length / (np.pi * airspeed) * (1.0 + 3.0 * x**2) / (1.0 + x**2) ** 2
-    raise ModelError(f"component must be 'u', 'v' or 'w', got {component!r}")
+    raise ModelError(f"component must be one of u, v, w, p, q, r; got {component!r}")
 
 
 def _shaping_filter(sigma: float, length: float, airspeed: float, component: str):
@@ -337,6 +356,194 @@ def _propagate(phi: np.ndarray, chol: np.ndarray, x0: np.ndarray, z: np.ndarray,
                 xn[i] += phi[i, j] * x[j] + chol[i, j] * z[k, j]
         x = xn
     return y
+
+
+def _dryden_sigma_length(airspeed, sigma, length, altitude, wind_20ft):
+    """Validated (sigma, length) (3,) each, given directly or from the low-altitude model."""
+    if not (np.isfinite(airspeed) and airspeed > 0):
+        raise ModelError(f"airspeed must be positive, got {airspeed}")
+    if sigma is None and length is None:
+        if altitude is None or wind_20ft is None:
+            raise ModelError("give sigma and length, or altitude and wind_20ft")
+        par = dryden_parameters(altitude=altitude, wind_20ft=wind_20ft)
+        sigma, length = par.sigma, par.length
+    elif sigma is None or length is None:
+        raise ModelError("sigma and length must be given together")
+    sig = _vector3(sigma, "sigma")
+    lng = _vector3(length, "length")
+    if np.any(sig < 0) or np.any(lng <= 0):
+        raise ModelError("sigma must be >= 0 and length > 0")
+    return sig, lng
+
+
+def _discretize(a: np.ndarray, b: np.ndarray, dt: float):
+    """Exact discrete equivalent of x' = A x + B n (unit white noise) at step dt.
+
+    Van Loan: expm([[-A, B B^T], [0, A^T]] dt) -> Phi = F22^T, Qd = Phi F12; returns Phi and
+    the Cholesky factors of Qd and of the stationary covariance (A P + P A^T + B B^T = 0).
+    """
+    m = a.shape[0]
+    big = np.zeros((2 * m, 2 * m))
+    big[:m, :m] = -a
+    big[:m, m:] = b @ b.T
+    big[m:, m:] = a.T
+    f = scipy.linalg.expm(big * dt)
+    phi = f[m:, m:].T
+    qd = phi @ f[:m, m:]
+    qd = 0.5 * (qd + qd.T)
+    p_stat = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
+    return np.ascontiguousarray(phi), np.linalg.cholesky(qd), np.linalg.cholesky(p_stat)
+
+
+def _dryden_series(sig, lng, airspeed, dt, n, rng):
+    """Translational gust series (n, 3) in turbulence axes and the unit normals drawn for
+    each component ((x0 draws, (n, m) increments) or None), in the generator's order."""
+    turb = np.zeros((n, 3))
+    draws: list = [None, None, None]
+    for i, comp in enumerate("uvw"):
+        if sig[i] == 0.0:
+            continue
+        a, b, c = _shaping_filter(sig[i], lng[i], airspeed, comp)
+        m = a.shape[0]
+        phi, chol, c_stat = _discretize(a, b, dt)
+        n0 = rng.standard_normal(m)
+        z = rng.standard_normal((n, m))
+        turb[:, i] = _propagate(phi, chol, c_stat @ n0, z, c[0].copy())
+        draws[i] = (n0, z)
+    return turb, draws
+
+
+def _rotary_filter(comp: str, sigma: float, length: float, airspeed: float, span: float):
+    """State-space (A, B, C) of sqrt(pi) H(s) of a rotary gust, unit white noise input.
+
+    ``p``: first order, ``H_p = sigma_w sqrt(0.8 / V) (pi / (4 b))^(1/6) / (L_w^(1/3)
+    (1 + T_p s))``, ``T_p = 4 b / (pi V)``. ``q`` and ``r``: the w (v) shaping filter
+    followed by ``+(s / V) / (1 + T s)`` (q, ``T = 4 b / (pi V)``) or ``-(s / V) / (1 + T s)``
+    (r, ``T = 3 b / (pi V)``), one extra state z with ``T z' = y - z`` and output
+    ``(y - z) / (V T)``; the first states are exactly those of the translational filter,
+    driven by the same noise.
+    """
+    v = airspeed
+    if comp == "p":
+        tp = 4.0 * span / (math.pi * v)
+        k = (math.sqrt(math.pi) * sigma * math.sqrt(0.8 / v) * (math.pi / (4.0 * span)) ** (1 / 6)
+             / length ** (1 / 3))
+        return np.array([[-1.0 / tp]]), np.array([[1.0]]), np.array([[k / tp]])
+    base, tc, sign = ("w", 4.0, 1.0) if comp == "q" else ("v", 3.0, -1.0)
+    tt = tc * span / (math.pi * v)
+    a0, b0, c0 = _shaping_filter(sigma, length, v, base)
+    m = a0.shape[0]
+    a = np.zeros((m + 1, m + 1))
+    a[:m, :m] = a0
+    a[m, :m] = c0[0] / tt
+    a[m, m] = -1.0 / tt
+    b = np.zeros((m + 1, 1))
+    b[:m] = b0
+    c = np.zeros((1, m + 1))
+    c[0, :m] = c0[0]
+    c[0, m] = -1.0
+    return a, b, sign * c / (v * tt)
+
+
+@dataclass(frozen=True)
+class DrydenGusts:
+    """Dryden turbulence with its rotary components (:func:`dryden_rotary_turbulence`).
+
+    Attributes
+    ----------
+    wind : WindField
+        Translational gusts u, v, w as NED wind [m/s] (the same series as
+        :func:`dryden_turbulence` with the same arguments and seed).
+    rates : numpy.ndarray
+        (n, 3) rotary gusts p_g, q_g, r_g [rad/s] on the same grid, rotated to NED like the
+        wind (read-only).
+    """
+
+    wind: WindField
+    rates: np.ndarray
+
+
+def dryden_rotary_turbulence(
+    *,
+    airspeed: float,
+    span: float,
+    duration: float,
+    dt: float,
+    seed: int | np.random.Generator,
+    sigma=None,
+    length=None,
+    altitude: float | None = None,
+    wind_20ft: float | None = None,
+    heading: float = 0.0,
+    t0: float = 0.0,
+) -> DrydenGusts:
+    """Seeded Dryden turbulence with the rotary gusts p_g, q_g, r_g (MIL-F-8785C Table IV).
+
+    The rotary spectra (one-sided in omega, :func:`dryden_psd` components "p", "q", "r")::
+
+        Phi_p = sigma_w**2 0.8 (pi L_w / (4 b))**(1/3) / (L_w V) / (1 + (4 b w / (pi V))**2)
+        Phi_q = (w / V)**2 / (1 + (4 b w / (pi V))**2) Phi_w
+        Phi_r = (w / V)**2 / (1 + (3 b w / (pi V))**2) Phi_v
+
+    with ``b`` the wing span. ``q_g = dw_g/dx`` and ``r_g = -dv_g/dx`` (Etkin's convention;
+    Taylor's hypothesis turns d/dx into d/(V dt)) are produced from the *same* noise as the
+    w and v gusts, so they are correlated with them as the standard prescribes; ``p_g`` has
+    its own noise. Every series is the exact discrete equivalent of its shaping filter,
+    started stationary. Parameters as :func:`dryden_turbulence`, plus ``span`` [m].
+
+    The flight model's RHS takes a spatially uniform wind table, so it does not apply the
+    rotary gusts (they would enter as a wind gradient across the span of the strips); they
+    are provided for analyses and for models that take rotary gust inputs.
+
+    Parameters
+    ----------
+    airspeed : float
+        Mean airspeed V [m/s].
+    span : float
+        Wing span b [m].
+    duration, dt : float
+        Length and spacing of the grid [s].
+    seed : int or numpy.random.Generator
+        Randomness source.
+    sigma, length : array_like of 3 floats, optional
+        Intensities [m/s] and scale lengths [m] of u, v, w.
+    altitude, wind_20ft : float, optional
+        Height [m] and W20 [m/s] for the low-altitude model (:func:`dryden_parameters`).
+    heading : float
+        Direction of flight [rad] from north.
+    t0 : float
+        First grid time [s].
+
+    Returns
+    -------
+    DrydenGusts
+    """
+    if not (np.isfinite(span) and span > 0):
+        raise ModelError(f"span must be positive, got {span}")
+    sig, lng = _dryden_sigma_length(airspeed, sigma, length, altitude, wind_20ft)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    n = _grid(duration, dt, t0).size
+    # the translational series first, consuming the generator as dryden_turbulence does
+    turb, draws = _dryden_series(sig, lng, airspeed, dt, n, rng)
+    rates = np.zeros((n, 3))
+    for i, comp in enumerate("pqr"):
+        src = 1 if comp == "r" else 2  # the v (r) or w (p, q) intensity and scale
+        if sig[src] == 0.0:
+            continue
+        a, b, c = _rotary_filter(comp, sig[src], lng[src], airspeed, span)
+        phi, chol, c_stat = _discretize(a, b, dt)
+        n0 = rng.standard_normal(1)
+        z = rng.standard_normal((n, 1))
+        if comp != "p":  # the translational filter's own noise drives its states
+            n0w, zw = draws[src]
+            n0 = np.concatenate([n0w, n0])
+            z = np.concatenate([zw, z], axis=1)
+        rates[:, i] = _propagate(phi, chol, c_stat @ n0, z, c[0].copy())
+    ch, sh = math.cos(heading), math.sin(heading)
+    rot = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+    out = rates @ rot.T
+    out.setflags(write=False)
+    return DrydenGusts(WindField(t0, dt, turb @ rot.T), out)
 
 
 def dryden_turbulence(
@@ -380,42 +587,10 @@ def dryden_turbulence(
     WindField
         Zero-mean stationary turbulence, exact discrete equivalent of the Dryden filters.
     """
-    if not (np.isfinite(airspeed) and airspeed > 0):
-        raise ModelError(f"airspeed must be positive, got {airspeed}")
-    if sigma is None and length is None:
-        if altitude is None or wind_20ft is None:
-            raise ModelError("give sigma and length, or altitude and wind_20ft")
-        par = dryden_parameters(altitude=altitude, wind_20ft=wind_20ft)
-        sigma, length = par.sigma, par.length
-    elif sigma is None or length is None:
-        raise ModelError("sigma and length must be given together")
-    sig = _vector3(sigma, "sigma")
-    lng = _vector3(length, "length")
-    if np.any(sig < 0) or np.any(lng <= 0):
-        raise ModelError("sigma must be >= 0 and length > 0")
+    sig, lng = _dryden_sigma_length(airspeed, sigma, length, altitude, wind_20ft)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    t = _grid(duration, dt, t0)
-    n = t.size
-    turb = np.zeros((n, 3))
-    for i, comp in enumerate("uvw"):
-        if sig[i] == 0.0:
-            continue
-        a, b, c = _shaping_filter(sig[i], lng[i], airspeed, comp)
-        m = a.shape[0]
-        # Van Loan: expm([[-A, B B^T], [0, A^T]] dt) -> Phi = F22^T, Qd = Phi F12
-        big = np.zeros((2 * m, 2 * m))
-        big[:m, :m] = -a
-        big[:m, m:] = b @ b.T
-        big[m:, m:] = a.T
-        f = scipy.linalg.expm(big * dt)
-        phi = f[m:, m:].T
-        qd = phi @ f[:m, m:]
-        qd = 0.5 * (qd + qd.T)
-        p_stat = scipy.linalg.solve_continuous_lyapunov(a, -b @ b.T)
-        x0 = np.linalg.cholesky(p_stat) @ rng.standard_normal(m)
-        chol = np.linalg.cholesky(qd)
-        z = rng.standard_normal((n, m))
-        turb[:, i] = _propagate(np.ascontiguousarray(phi), chol, x0, z, c[0].copy())
+    n = _grid(duration, dt, t0).size
+    turb, _draws = _dryden_series(sig, lng, airspeed, dt, n, rng)
     ch, sh = math.cos(heading), math.sin(heading)
     rot = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
     return WindField(t0, dt, turb @ rot.T)
