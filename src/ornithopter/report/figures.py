@@ -7,6 +7,8 @@ global state), so figures can be drawn from several threads and never touch a di
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -43,21 +45,39 @@ def _need(obj: Any, attrs: tuple[str, ...], what: str) -> None:
                          f"got {type(obj).__name__}")
 
 
-def plot_mass_variation(stage: Any) -> Figure:
-    """Composite CoM and principal moments over one stroke.
+_Draw = Callable[[Any, "Figure"], None]
 
-    Parameters
-    ----------
-    stage : VehicleStage
-        From :func:`ornithopter.pipeline.run_pipeline`.
 
-    Returns
-    -------
-    matplotlib.figure.Figure
+def _stage_figure(kind: str, attrs: tuple[str, ...],
+                  size: tuple[float, float] | Callable[[Any], tuple[float, float]]
+                  ) -> Callable[[_Draw], Callable[[Any], Figure]]:
+    """Make ``draw(stage, fig)`` a figure function of one pipeline stage result.
+
+    The function made checks that ``stage`` has ``attrs`` (ModelError otherwise), creates
+    the figure (``size`` [in], or a function of the stage giving it), draws and returns it;
+    its docstring is ``draw``'s with the Parameters (``stage : kind``) and Returns sections.
     """
-    _need(stage, ("variation",), "plot_mass_variation")
+    def wrap(draw: _Draw) -> Callable[[Any], Figure]:
+        def figure(stage: Any) -> Figure:
+            _need(stage, attrs, draw.__name__)
+            fig = _figure(*(size(stage) if callable(size) else size))
+            draw(stage, fig)
+            return fig
+
+        figure.__name__ = figure.__qualname__ = draw.__name__
+        figure.__module__ = draw.__module__
+        figure.__doc__ = (inspect.cleandoc(draw.__doc__ or "") + "\n\nParameters\n----------\n"
+                          f"stage : {kind}\n    From :func:`ornithopter.pipeline.run_pipeline`."
+                          "\n\nReturns\n-------\nmatplotlib.figure.Figure\n")
+        return figure
+
+    return wrap
+
+
+@_stage_figure("VehicleStage", ("variation",), (9.0, 3.8))
+def plot_mass_variation(stage: Any, fig: Figure) -> None:
+    """Composite CoM and principal moments over one stroke."""
     v = stage.variation
-    fig = _figure(9.0, 3.8)
     a1, a2 = fig.subplots(1, 2)
     for i, lab in enumerate("xyz"):
         a1.plot(v.phase, 1e3 * (v.com[:, i] - v.com[:, i].mean()), label=f"{lab} (minus mean)")
@@ -72,7 +92,6 @@ def plot_mass_variation(stage: Any) -> Figure:
     a2.set_ylabel("moment of inertia [g m²]")
     a2.set_title("Composite inertia about the CoM")
     a2.legend(fontsize="small")
-    return fig
 
 
 def plot_stroke_strip(vehicle: Any, *, phases: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75)
@@ -122,21 +141,11 @@ def plot_stroke_strip(vehicle: Any, *, phases: tuple[float, ...] = (0.0, 0.25, 0
     return fig
 
 
-def plot_flight_test(stage: Any) -> Figure:
-    """Inputs and main responses of the simulated flight test.
-
-    Parameters
-    ----------
-    stage : FlightTestStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    _need(stage, ("log",), "plot_flight_test")
+@_stage_figure("FlightTestStage", ("log",), (9.0, 6.5))
+def plot_flight_test(stage: Any, fig: Figure) -> None:
+    """Inputs and main responses of the simulated flight test."""
     log = stage.log
     t = np.asarray(log["t"])
-    fig = _figure(9.0, 6.5)
     axs = fig.subplots(4, 1, sharex=True)
     rows = (("throttle", "throttle [-]", 1.0), ("elevator", "tail pitch cmd [deg]", 180 / np.pi),
             ("q", "pitch rate q [rad/s]", 1.0), ("airspeed", "airspeed [m/s]", 1.0))
@@ -150,29 +159,28 @@ def plot_flight_test(stage: Any) -> Figure:
             ax.legend(fontsize="small", loc="upper right")
         ax.set_ylabel(lab, fontsize="small")
     axs[-1].set_xlabel("time [s]")
-    return fig
 
 
-def plot_waveforms(stage: Any) -> Figure:
-    """Phase-averaged (ensemble) waveforms with ±1σ bands over the stroke.
-
-    Parameters
-    ----------
-    stage : ProcessingStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    _need(stage, ("waveforms",), "plot_waveforms")
+def _waveform_channels(stage: Any) -> list[str]:
+    """The (up to four) channels :func:`plot_waveforms` draws."""
     chans = [c for c in ("wing_angle_meas", "gyro_y", "acc_z", "acc_x") if c in stage.waveforms]
     if not chans:
         chans = list(stage.waveforms)[:4]
     if not chans:
         raise ModelError("no phase-averaged waveforms to plot")
+    return chans
+
+
+def _waveforms_size(stage: Any) -> tuple[float, float]:
+    return 9.0, 2.2 * ((len(_waveform_channels(stage)) + 1) // 2) + 0.6
+
+
+@_stage_figure("ProcessingStage", ("waveforms",), _waveforms_size)
+def plot_waveforms(stage: Any, fig: Figure) -> None:
+    """Phase-averaged (ensemble) waveforms with ±1σ bands over the stroke."""
+    chans = _waveform_channels(stage)
     units = {"wing_angle_meas": "rad", "gyro_y": "rad/s", "acc_z": "m/s²", "acc_x": "m/s²",
              "q": "rad/s", "wing_angle": "rad"}
-    fig = _figure(9.0, 2.2 * ((len(chans) + 1) // 2) + 0.6)
     axs = np.atleast_1d(fig.subplots((len(chans) + 1) // 2, 2)).ravel()
     for ax, ch in zip(axs, chans):
         wf = stage.waveforms[ch]
@@ -185,28 +193,17 @@ def plot_waveforms(stage: Any) -> Figure:
         ax.legend(fontsize="x-small")
     for ax in axs[len(chans):]:
         ax.set_visible(False)
-    return fig
 
 
-def plot_attitude(stage: Any) -> Figure:
-    """Attitude estimate: Euler angles and the error angle to the truth.
-
-    Parameters
-    ----------
-    stage : ProcessingStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
+@_stage_figure("ProcessingStage", ("attitude",), (9.0, 4.2))
+def plot_attitude(stage: Any, fig: Figure) -> None:
+    """Attitude estimate: Euler angles and the error angle to the truth."""
     from ornithopter.rotations import quat_to_euler
 
-    _need(stage, ("attitude",), "plot_attitude")
     att = stage.attitude
     if att is None:
         raise ModelError("no attitude estimate to plot")
     eul = np.degrees(np.asarray(quat_to_euler(np.asarray(att.q))))
-    fig = _figure(9.0, 4.2)
     a1, a2 = fig.subplots(2, 1, sharex=True)
     labels = ("roll φ", "pitch θ", "yaw ψ")
     for i in range(2):
@@ -217,7 +214,6 @@ def plot_attitude(stage: Any) -> Figure:
         a2.plot(stage.t_attitude, np.degrees(stage.attitude_error), lw=0.8, color="tab:red")
         a2.set_ylabel("error to truth [deg]")
     a2.set_xlabel("time [s]")
-    return fig
 
 
 def plot_identified(model: Any) -> Figure:
@@ -242,44 +238,23 @@ def plot_identified(model: Any) -> Figure:
     return fig
 
 
-def plot_trim_orbit(stage: Any) -> Figure:
-    """The trimmed periodic orbit over one stroke: pitch rate, heave acceleration, speed.
-
-    Parameters
-    ----------
-    stage : TrimStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    _need(stage, ("trim",), "plot_trim_orbit")
+@_stage_figure("TrimStage", ("trim",), (9.0, 3.6))
+def plot_trim_orbit(stage: Any, fig: Figure) -> None:
+    """The trimmed periodic orbit over one stroke: pitch rate, heave acceleration, speed."""
     o = stage.trim.orbit
     t = np.asarray(o["t"])
     ph = (t - t[0]) / stage.trim.period
-    fig = _figure(9.0, 3.6)
     axs = fig.subplots(1, 3)
     for ax, (ch, lab) in zip(axs, (("gyro_y", "gyro q [rad/s]"), ("acc_z", "acc z [m/s²]"),
                                    ("airspeed", "airspeed [m/s]"))):
         ax.plot(ph, np.asarray(o[ch]))
         ax.set_xlabel("stroke phase [-]")
         ax.set_ylabel(lab)
-    return fig
 
 
-def plot_floquet(stage: Any) -> Figure:
-    """Floquet multipliers on the unit circle, and averaged-model eigenvalues.
-
-    Parameters
-    ----------
-    stage : LinearStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    _need(stage, ("floquet", "averaged"), "plot_floquet")
-    fig = _figure(9.0, 4.0)
+@_stage_figure("LinearStage", ("floquet", "averaged"), (9.0, 4.0))
+def plot_floquet(stage: Any, fig: Figure) -> None:
+    """Floquet multipliers on the unit circle, and averaged-model eigenvalues."""
     a1, a2 = fig.subplots(1, 2)
     th = np.linspace(0, 2 * np.pi, 361)
     a1.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8)
@@ -298,23 +273,13 @@ def plot_floquet(stage: Any) -> Figure:
     a2.set_ylabel("Im [rad/s]")
     a2.set_title("Eigenvalues")
     a2.legend(fontsize="small")
-    return fig
 
 
-def plot_control(stage: Any) -> Figure:
+@_stage_figure("ControlStage", ("periodic", "lqr"), (5.0, 4.5))
+def plot_control(stage: Any, fig: Figure) -> None:
     """Closed-loop multipliers of the periodic LQR and of the averaged-model LQR gain
     (sampled, delayed LTP loop).
-
-    Parameters
-    ----------
-    stage : ControlStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
     """
-    _need(stage, ("periodic", "lqr"), "plot_control")
-    fig = _figure(5.0, 4.5)
     ax = fig.subplots()
     th = np.linspace(0, 2 * np.pi, 361)
     ax.plot(np.cos(th), np.sin(th), color="0.6", lw=0.8)
@@ -328,22 +293,11 @@ def plot_control(stage: Any) -> Figure:
     ax.set_xlabel("Re μ [-]")
     ax.set_ylabel("Im μ [-]")
     ax.legend(fontsize="small", loc="upper center", ncols=2)
-    return fig
 
 
-def plot_closed_loop(stage: Any) -> Figure:
-    """Nonlinear responses from a perturbed trim state, open and closed loop.
-
-    Parameters
-    ----------
-    stage : ClosedLoopStage
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    _need(stage, ("t", "open_loop", "averaged_lqr", "periodic_lqr"), "plot_closed_loop")
-    fig = _figure(9.0, 6.0)
+@_stage_figure("ClosedLoopStage", ("t", "open_loop", "averaged_lqr", "periodic_lqr"), (9.0, 6.0))
+def plot_closed_loop(stage: Any, fig: Figure) -> None:
+    """Nonlinear responses from a perturbed trim state, open and closed loop."""
     axs = fig.subplots(3, 1, sharex=True)
     runs = (("open loop", stage.open_loop), ("averaged LQR", stage.averaged_lqr),
             ("periodic LQR", stage.periodic_lqr))
@@ -355,4 +309,3 @@ def plot_closed_loop(stage: Any) -> Figure:
         ax.set_ylabel(lab, fontsize="small")
     axs[0].legend(fontsize="small")
     axs[-1].set_xlabel("time [s]")
-    return fig
