@@ -21,7 +21,8 @@ How a compiled right-hand side uses this package (one evaluation at time t)::
 With ``added_mass = true`` on a strip wing, also (once per density) ``Ma =
 aero.added_mass(rho=...)`` and per evaluation ``added_mass_terms_k(Ma, J, dJ, v)`` with
 the multibody ``body_jacobians_k`` / ``jacobian_derivatives_k``: add ``M_add`` to the mass
-matrix and ``b_add`` to the bias (see :mod:`ornithopter.aero.strip`).
+matrix and ``b_add`` to the bias (see :mod:`ornithopter.aero.strip`); the flight model does
+this itself when the vehicle file asks for it.
 """
 
 from __future__ import annotations

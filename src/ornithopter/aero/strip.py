@@ -35,9 +35,12 @@ about the mid-chord (Theodorsen 1935, NACA Rep. 496, the non-circulatory terms w
 pitch axis at mid-chord; Sedov; Leishman sec. 10.7). Because ``a_n`` depends on the
 unknown accelerations, it is *not* computed as a load: :func:`strip_added_mass_k` returns
 per-body 6x6 added-mass matrices ``M_a,b`` with the wrench ``-M_a,b d/dt[v_o; omega]`` (body
-axis derivative). The flight model adds ``sum_b J_b^T M_a,b J_b`` to the mass matrix and
-``sum_b J_b^T M_a,b Jdot_b v`` to the bias, which keeps the right-hand side explicit (no
-implicit loop). The velocity-dependent (Munk) part of the added-mass force is neglected.
+axis derivative). The equations of motion gain ``sum_b J_b^T M_a,b J_b`` in the mass matrix
+and ``sum_b J_b^T M_a,b Jdot_b v`` in the bias (:func:`added_mass_terms_k`), which keeps the
+right-hand side explicit (no implicit loop); the flight model
+(:mod:`ornithopter.sim.flight`) evaluates the same terms recursively on its fuselage rows.
+The velocity-dependent (Munk) part of the added-mass force and the air's own acceleration
+(the rate of change of a gust) are neglected.
 """
 
 from __future__ import annotations

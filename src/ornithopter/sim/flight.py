@@ -17,7 +17,11 @@ angles, and :func:`~ornithopter.multibody.kernels.prescribed_dynamics_k` solves 
 fuselage rows of M v_dot + C v + g = tau + a and returns the joint torques the actuators
 supply. Aerodynamic loads come from the strip wings, the tail plate and any active
 regression surface (:mod:`ornithopter.aero`) and enter as generalized forces
-a = sum_b J_b^T [F; M]. Wind (constant, gusts, pre-generated turbulence) is a table that
+a = sum_b J_b^T [F; M]. With ``added_mass = true`` on a strip wing its added-mass wrench
+``-M_a,b y_dot_b`` (:mod:`ornithopter.aero.strip`) is part of the balance: the composite
+added mass of the tree joins the fuselage block of M, and the wrench of the accelerations
+known before the solve (prescribed joints, velocity products) joins the generalized force.
+Wind (constant, gusts, pre-generated turbulence) is a table that
 the RHS interpolates, so a fixed-step integrator keeps its order; sensors are applied to the
 trajectory afterwards (:mod:`ornithopter.sensors`).
 
