@@ -9,10 +9,16 @@ peer's on that subsample (target 1e-9 rad) and against the known truth.
 from __future__ import annotations
 
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_time, result
 
 N = 1_000_000
 N_PEER = 20_000
@@ -23,14 +29,6 @@ def _angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     v = q1[:, :1] * q2[:, 1:] - q2[:, :1] * q1[:, 1:] - np.cross(q1[:, 1:], q2[:, 1:])
     return 2 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(s))
 
-
-def _best(fn, repeat: int = 3) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run() -> dict:
@@ -50,7 +48,7 @@ def run() -> dict:
 
     # --- TRIAD ---------------------------------------------------------------------------
     triad(acc[:10], mag[:10], g_ref, m_ref)  # compile
-    t_ours = _best(lambda: triad(acc, mag, g_ref, m_ref))
+    t_ours = best_time(lambda: triad(acc, mag, g_ref, m_ref), repeat=3)
     q_ours = triad(acc, mag, g_ref, m_ref)
     peer = ahrs.filters.TRIAD(v1=g_ref, v2=m_ref)
     t0 = time.perf_counter()
@@ -59,13 +57,11 @@ def run() -> dict:
     q_peer = Rotation.from_matrix(np.transpose(A, (0, 2, 1))).as_quat()[:, [3, 0, 1, 2]]
     d_peer = float(np.max(_angle(q_ours[:N_PEER], q_peer)))
     results += [
-        {"case": "triad 1e6 pairs", "value": t_ours, "unit": "s", "peer": "ahrs.filters.TRIAD",
-         "ratio": t_peer / t_ours, "target": ">= 20x throughput"},
-        {"case": "triad max angle vs ahrs", "value": d_peer, "unit": "rad", "peer": "ahrs",
-         "ratio": None, "target": "<= 1e-9 rad"},
-        {"case": "triad rms error vs truth", "value": float(np.sqrt(np.mean(
-            _angle(q_ours, q_true) ** 2))), "unit": "rad", "peer": None, "ratio": None,
-         "target": "noise-limited (0.01 noise)"},
+        result("triad 1e6 pairs", t_ours, "s", peer="ahrs.filters.TRIAD", ratio=t_peer / t_ours,
+               target=">= 20x throughput"),
+        result("triad max angle vs ahrs", d_peer, "rad", peer="ahrs", target="<= 1e-9 rad"),
+        result("triad rms error vs truth", float(np.sqrt(np.mean(_angle(q_ours, q_true) ** 2))),
+               "rad", target="noise-limited (0.01 noise)"),
     ]
 
     # --- QUEST ---------------------------------------------------------------------------
@@ -73,7 +69,7 @@ def run() -> dict:
     r = np.stack([g_ref, m_ref])
     w = np.array([0.5, 0.5])
     quest(b[:10], r, w)
-    t_ours = _best(lambda: quest(b, r, w))
+    t_ours = best_time(lambda: quest(b, r, w), repeat=3)
     q_ours = quest(b, r, w)
     peer = ahrs.filters.QUEST(weights=w, magnetic_dip=m_ref)
     t0 = time.perf_counter()
@@ -81,13 +77,11 @@ def run() -> dict:
     t_peer = (time.perf_counter() - t0) * N / N_PEER
     d_peer = float(np.max(_angle(q_ours[:N_PEER], q_peer)))
     results += [
-        {"case": "quest 1e6 pairs", "value": t_ours, "unit": "s", "peer": "ahrs.filters.QUEST",
-         "ratio": t_peer / t_ours, "target": ">= 20x throughput"},
-        {"case": "quest max angle vs ahrs", "value": d_peer, "unit": "rad", "peer": "ahrs",
-         "ratio": None, "target": "<= 1e-9 rad"},
-        {"case": "quest rms error vs truth", "value": float(np.sqrt(np.mean(
-            _angle(q_ours, q_true) ** 2))), "unit": "rad", "peer": None, "ratio": None,
-         "target": "noise-limited"},
+        result("quest 1e6 pairs", t_ours, "s", peer="ahrs.filters.QUEST", ratio=t_peer / t_ours,
+               target=">= 20x throughput"),
+        result("quest max angle vs ahrs", d_peer, "rad", peer="ahrs", target="<= 1e-9 rad"),
+        result("quest rms error vs truth", float(np.sqrt(np.mean(_angle(q_ours, q_true) ** 2))),
+               "rad", target="noise-limited"),
     ]
 
     # --- MEKF throughput -----------------------------------------------------------------
@@ -98,14 +92,13 @@ def run() -> dict:
     mags = m_ref + 0.01 * rng.standard_normal((n, 3))
     kw = dict(mag_ref=m_ref, mag_noise=0.01, flap_frequency=4.0)
     mekf(t[:500], gyro[:500], accs[:500], mags[:500], **kw)
-    t_m = _best(lambda: mekf(t, gyro, accs, mags, **kw), repeat=2)
+    t_m = best_time(lambda: mekf(t, gyro, accs, mags, **kw), repeat=2)
     mekf(t[:500], gyro[:500], accs[:500], mags[:500], smooth=True, **kw)
-    t_s = _best(lambda: mekf(t, gyro, accs, mags, smooth=True, **kw), repeat=1)
+    t_s = best_time(lambda: mekf(t, gyro, accs, mags, smooth=True, **kw), repeat=1)
     results += [
-        {"case": "mekf filter (gyro + cycle-mean acc + mag every sample)", "value": n / t_m,
-         "unit": "samples/s", "peer": None, "ratio": None, "target": ">= 200k samples/s"},
-        {"case": "mekf filter + RTS smoother", "value": n / t_s, "unit": "samples/s",
-         "peer": None, "ratio": None, "target": "report"},
+        result("mekf filter (gyro + cycle-mean acc + mag every sample)", n / t_m, "samples/s",
+               target=">= 200k samples/s"),
+        result("mekf filter + RTS smoother", n / t_s, "samples/s", target="report"),
     ]
     return {
         "name": "attitude",

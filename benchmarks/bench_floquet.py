@@ -14,21 +14,17 @@ periodic LQR on the ZOH-lifted model (50 samples per period), both solvers.
 from __future__ import annotations
 
 import json
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_of, result
+
 N, M_IN, N_T, T = 12, 4, 200, 0.25
 
-
-def _best(fn, repeat=5):
-    best = np.inf
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def make_ltp():
@@ -62,9 +58,9 @@ def run() -> dict:
     ref = monodromy(ltp, T, 4000, method="magnus6")
     nref = np.max(np.abs(ref))
     orn.floquet(ltp)  # warm caches
-    t_ours, res = _best(lambda: orn.floquet(ltp))
+    t_ours, res = best_of(lambda: orn.floquet(ltp), repeat=5)
     err_ours = float(np.max(np.abs(res.monodromy - ref)) / nref)
-    t_m6, res6 = _best(lambda: orn.floquet(ltp, method="magnus6"))
+    t_m6, res6 = best_of(lambda: orn.floquet(ltp, method="magnus6"), repeat=5)
     err_m6 = float(np.max(np.abs(res6.monodromy - ref)) / nref)
 
     def naive(rtol):
@@ -82,7 +78,7 @@ def run() -> dict:
             if err <= target or rtol < 1e-13:
                 break
             rtol /= 10.0
-        t, _ = _best(lambda: naive(rtol), repeat=3)
+        t, _ = best_of(lambda: naive(rtol), repeat=3)
         return rtol, t, err, nfev
 
     rtol, t_naive, err_naive, nfev = matched(err_ours)
@@ -92,36 +88,31 @@ def run() -> dict:
 
     plant = discretize(ltp, n_samples=50)
     Q, R = np.eye(N), 0.1 * np.eye(M_IN)
-    t_ric, pr = _best(lambda: periodic_lqr(plant, Q, R, method="riccati"), repeat=3)
-    t_lift, pl = _best(lambda: periodic_lqr(plant, Q, R, method="lifted"), repeat=2)
+    t_ric, pr = best_of(lambda: periodic_lqr(plant, Q, R, method="riccati"), repeat=3)
+    t_lift, pl = best_of(lambda: periodic_lqr(plant, Q, R, method="lifted"), repeat=2)
     agree = float(np.max(np.abs(pr.P - pl.P)) / np.max(np.abs(pr.P)))
-    t_disc, _ = _best(lambda: discretize(ltp, n_samples=50), repeat=3)
+    t_disc, _ = best_of(lambda: discretize(ltp, n_samples=50), repeat=3)
 
     results = [
-        {"case": "monodromy+multipliers, 12 states, n_t=200 (Magnus-4 product)",
-         "value": t_ours, "unit": "s", "peer": f"solve_ivp DOP853 variational, rtol={rtol:g}",
-         "ratio": t_ours / t_naive, "target": "<= 1 s"},
-        {"case": "naive variational solve_ivp (144 ODEs) at matched accuracy",
-         "value": t_naive, "unit": "s", "peer": None, "ratio": None, "target": "reference"},
-        {"case": "naive solve_ivp matched to the Magnus-6 accuracy",
-         "value": t_naive6, "unit": "s", "peer": None, "ratio": None, "target": "reference"},
-        {"case": "relative monodromy error, ours", "value": err_ours, "unit": "-",
-         "peer": "solve_ivp", "ratio": err_ours / max(err_naive, 1e-300), "target": "<= peer"},
-        {"case": "monodromy+multipliers, Magnus-6 product (same 200 steps)", "value": t_m6,
-         "unit": "s", "peer": f"solve_ivp DOP853, rtol={rtol6:g}", "ratio": t_m6 / t_naive6,
-         "target": "<= 1 s"},
-        {"case": "relative monodromy error, Magnus-6", "value": err_m6, "unit": "-",
-         "peer": None, "ratio": None, "target": "-"},
-        {"case": "max multiplier error, ours", "value": mu_err, "unit": "-", "peer": None,
-         "ratio": None, "target": "< 1e-6"},
-        {"case": "ZOH discretisation, 50 samples per period", "value": t_disc, "unit": "s",
-         "peer": None, "ratio": None, "target": "< 1 s"},
-        {"case": "periodic LQR, backward Riccati iteration (K=50)", "value": t_ric, "unit": "s",
-         "peer": "lifted DARE", "ratio": t_ric / t_lift, "target": "< 1 s"},
-        {"case": "periodic LQR, lifted DARE (200 stacked inputs) + one sweep", "value": t_lift,
-         "unit": "s", "peer": None, "ratio": None, "target": "< 5 s"},
-        {"case": "lifted vs iterated Riccati: max rel. difference of P", "value": agree,
-         "unit": "-", "peer": None, "ratio": None, "target": "< 1e-8"},
+        result("monodromy+multipliers, 12 states, n_t=200 (Magnus-4 product)", t_ours, "s",
+               peer=f"solve_ivp DOP853 variational, rtol={rtol:g}", ratio=t_ours / t_naive,
+               target="<= 1 s"),
+        result("naive variational solve_ivp (144 ODEs) at matched accuracy", t_naive, "s",
+               target="reference"),
+        result("naive solve_ivp matched to the Magnus-6 accuracy", t_naive6, "s",
+               target="reference"),
+        result("relative monodromy error, ours", err_ours, "-", peer="solve_ivp",
+               ratio=err_ours / max(err_naive, 1e-300), target="<= peer"),
+        result("monodromy+multipliers, Magnus-6 product (same 200 steps)", t_m6, "s",
+               peer=f"solve_ivp DOP853, rtol={rtol6:g}", ratio=t_m6 / t_naive6, target="<= 1 s"),
+        result("relative monodromy error, Magnus-6", err_m6, "-", target="-"),
+        result("max multiplier error, ours", mu_err, "-", target="< 1e-6"),
+        result("ZOH discretisation, 50 samples per period", t_disc, "s", target="< 1 s"),
+        result("periodic LQR, backward Riccati iteration (K=50)", t_ric, "s", peer="lifted DARE",
+               ratio=t_ric / t_lift, target="< 1 s"),
+        result("periodic LQR, lifted DARE (200 stacked inputs) + one sweep", t_lift, "s",
+               target="< 5 s"),
+        result("lifted vs iterated Riccati: max rel. difference of P", agree, "-", target="< 1e-8"),
     ]
     return {
         "name": "floquet",

@@ -9,22 +9,18 @@ multi-rate resample. Ratio = ours / peer (lower is better).
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_time, result
+
 N_ROWS, N_CH = 100_000, 20
 
-
-def _best(fn, repeat=3):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run() -> dict:
@@ -59,21 +55,21 @@ def run() -> dict:
         for ext, (pw, pr, peer) in peers.items():
             ours = root / f"ours.{ext}"
             theirs = root / f"peer.{ext}"
-            tw = _best(lambda ours=ours: orn.write_log(log, ours))
-            tpw = _best(lambda pw=pw, theirs=theirs: pw(theirs))
-            tr = _best(lambda ours=ours: orn.read_log(ours))
-            tpr = _best(lambda pr=pr, theirs=theirs: pr(theirs))
-            results.append({"case": f"write {ext} {N_ROWS}x{N_CH}", "value": tw, "unit": "s",
-                            "peer": peer, "ratio": tw / tpw, "target": "<= 3x peer"})
-            results.append({"case": f"read {ext} {N_ROWS}x{N_CH}", "value": tr, "unit": "s",
-                            "peer": peer, "ratio": tr / tpr, "target": "<= 3x peer"})
+            tw = best_time(lambda ours=ours: orn.write_log(log, ours), repeat=3)
+            tpw = best_time(lambda pw=pw, theirs=theirs: pw(theirs), repeat=3)
+            tr = best_time(lambda ours=ours: orn.read_log(ours), repeat=3)
+            tpr = best_time(lambda pr=pr, theirs=theirs: pr(theirs), repeat=3)
+            results.append(result(f"write {ext} {N_ROWS}x{N_CH}", tw, "s", peer=peer,
+                                  ratio=tw / tpw, target="<= 3x peer"))
+            results.append(result(f"read {ext} {N_ROWS}x{N_CH}", tr, "s", peer=peer, ratio=tr / tpr,
+                                  target="<= 3x peer"))
     # multi-rate: half the channels sampled on even rows only
     mr = {k: (v if i % 2 else np.where(np.arange(N_ROWS) % 2 == 0, v, np.nan))
           for i, (k, v) in enumerate(data.items())}
     mlog = FlightLog.from_arrays(t, mr, units={k: "m" for k in mr})
-    tres = _best(lambda: mlog.resample(rate=250.0))
-    results.append({"case": f"resample multi-rate {N_ROWS}x{N_CH} to 250 Hz", "value": tres,
-                    "unit": "s", "peer": None, "ratio": None, "target": "< 0.5 s"})
+    tres = best_time(lambda: mlog.resample(rate=250.0), repeat=3)
+    results.append(result(f"resample multi-rate {N_ROWS}x{N_CH} to 250 Hz", tres, "s",
+                          target="< 0.5 s"))
     return {"name": "logio", "results": results,
             "notes": "best of 3; ours includes unit handling, validation and atomic rename"}
 

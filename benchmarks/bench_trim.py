@@ -11,19 +11,14 @@ Run: ``python benchmarks/bench_trim.py`` (prints a JSON dict).
 from __future__ import annotations
 
 import json
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def _best(fn, repeat=3):
-    best = np.inf
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+from common import best_of, result
 
 
 def run() -> dict:
@@ -35,12 +30,12 @@ def run() -> dict:
 
     model = orn.FlightModel()
     orn.trim(model, n_steps=32, max_iter=2, tol=1e9)  # load the compiled kernels once
-    t_trim, tr = _best(lambda: orn.trim(model), repeat=2)
-    t_ms, _ = _best(lambda: orn.trim(model, segments=4), repeat=1)
-    t_avg, _ = _best(lambda: averaged_trim(model), repeat=2)
-    t_lin, ltp = _best(lambda: linearize(model, tr), repeat=2)
+    t_trim, tr = best_of(lambda: orn.trim(model), repeat=2)
+    t_ms, _ = best_of(lambda: orn.trim(model, segments=4), repeat=1)
+    t_avg, _ = best_of(lambda: averaged_trim(model), repeat=2)
+    t_lin, ltp = best_of(lambda: linearize(model, tr), repeat=2)
     nd = neutral_directions(model, tr, ltp)
-    t_flq, fl = _best(lambda: orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=256))
+    t_flq, fl = best_of(lambda: orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=256))
     n = ltp.n_states
 
     def naive():
@@ -48,24 +43,19 @@ def run() -> dict:
                         (0.0, ltp.period), np.eye(n).ravel(), rtol=1e-8, atol=1e-10)
         return sol.y[:, -1].reshape(n, n)
 
-    t_naive, M_naive = _best(naive, repeat=1)
+    t_naive, M_naive = best_of(naive, repeat=1)
     diff = float(np.abs(M_naive - fl.monodromy).max() / np.abs(M_naive).max())
     res = [
-        {"case": "periodic trim, default vehicle (symmetric, single shooting)",
-         "value": t_trim, "unit": "s", "peer": None, "ratio": None, "target": "<= 5 s"},
-        {"case": "periodic trim, 4-segment multiple shooting", "value": t_ms, "unit": "s",
-         "peer": None, "ratio": None, "target": "informative"},
-        {"case": "averaged trim", "value": t_avg, "unit": "s", "peer": None, "ratio": None,
-         "target": "informative"},
-        {"case": "linearize (A, B, C, D at 128 points)", "value": t_lin, "unit": "s",
-         "peer": None, "ratio": None, "target": "informative"},
-        {"case": "monodromy + multipliers (Magnus-4 sub-interval products, 256 steps)",
-         "value": t_flq, "unit": "s", "peer": "solve_ivp variational RK45",
-         "ratio": t_naive / t_flq, "target": "<= 1 s"},
-        {"case": "monodromy relative difference vs solve_ivp", "value": diff, "unit": "-",
-         "peer": "solve_ivp variational RK45", "ratio": None, "target": "< 1e-5"},
-        {"case": "trim iterations", "value": float(tr.iterations), "unit": "-", "peer": None,
-         "ratio": None, "target": "informative"},
+        result("periodic trim, default vehicle (symmetric, single shooting)", t_trim, "s",
+               target="<= 5 s"),
+        result("periodic trim, 4-segment multiple shooting", t_ms, "s", target="informative"),
+        result("averaged trim", t_avg, "s", target="informative"),
+        result("linearize (A, B, C, D at 128 points)", t_lin, "s", target="informative"),
+        result("monodromy + multipliers (Magnus-4 sub-interval products, 256 steps)", t_flq, "s",
+               peer="solve_ivp variational RK45", ratio=t_naive / t_flq, target="<= 1 s"),
+        result("monodromy relative difference vs solve_ivp", diff, "-",
+               peer="solve_ivp variational RK45", target="< 1e-5"),
+        result("trim iterations", float(tr.iterations), "-", target="informative"),
     ]
     return {"name": "trim", "results": res,
             "notes": f"default trim at {tr.airspeed} m/s, T = {tr.period:.4f} s, residual "

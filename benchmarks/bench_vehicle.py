@@ -11,20 +11,17 @@ validate the embedded default vehicle and to compute its stroke mass-property va
 from __future__ import annotations
 
 import json
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_time, result
+
 N = 100_000
 
-
-def _best(fn, repeat=5):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def run() -> dict:
@@ -57,18 +54,17 @@ def run() -> dict:
     ]
     results = []
     for name, ours, peer in cases:
-        t_ours, t_peer = _best(ours), _best(peer)
-        results.append({"case": f"{name} x{N}", "value": t_ours * 1e3, "unit": "ms",
-                        "peer": "scipy.spatial.transform.Rotation", "ratio": t_ours / t_peer,
-                        "target": "ratio <= 2 (numpy, validated)"})
-    t_load = _best(orn.load_vehicle, repeat=20)
-    results.append({"case": "load_vehicle() embedded default", "value": t_load * 1e3,
-                    "unit": "ms", "peer": None, "ratio": None, "target": "< 50 ms"})
+        t_ours, t_peer = best_time(ours), best_time(peer)
+        results.append(result(f"{name} x{N}", t_ours * 1e3, "ms",
+                              peer="scipy.spatial.transform.Rotation", ratio=t_ours / t_peer,
+                              target="ratio <= 2 (numpy, validated)"))
+    t_load = best_time(orn.load_vehicle, repeat=20)
+    results.append(result("load_vehicle() embedded default", t_load * 1e3, "ms", target="< 50 ms"))
     veh = orn.load_vehicle()
     mp = orn.MultibodySystem(veh).mass_properties
-    t_var = _best(lambda: stroke_mass_variation(veh, mp, n_phase=240), repeat=3)
-    results.append({"case": "stroke_mass_variation, 240 phases", "value": t_var * 1e3,
-                    "unit": "ms", "peer": None, "ratio": None, "target": "< 200 ms"})
+    t_var = best_time(lambda: stroke_mass_variation(veh, mp, n_phase=240), repeat=3)
+    results.append(result("stroke_mass_variation, 240 phases", t_var * 1e3, "ms",
+                          target="< 200 ms"))
     return {"name": "vehicle", "results": results,
             "notes": "best of 5 (20 / 3 for the vehicle cases); single thread on a shared "
                      "2-core machine"}

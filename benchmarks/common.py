@@ -12,8 +12,9 @@ import platform
 import time
 from collections.abc import Callable
 from importlib import metadata
+from typing import Any
 
-__all__ = ["best_time", "machine", "result", "versions"]
+__all__ = ["best_of", "best_time", "machine", "result", "versions"]
 
 #: Packages whose versions are recorded next to the figures.
 PACKAGES = ("numpy", "scipy", "numba", "mujoco", "sympy", "control", "pandas", "pyarrow",
@@ -38,6 +39,20 @@ def best_time(fn: Callable[[], object], *, repeat: int = 5, number: int = 1,
         if time.perf_counter() - t_start > max_seconds:
             break
     return best
+
+
+def best_of(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
+    """Best wall time [s] of ``repeat`` calls of ``fn`` (no time cap) and the last result.
+
+    For benchmarks that need what they timed (a trim, a monodromy) as well as the time.
+    """
+    best = float("inf")
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
 
 
 def result(case: str, value: float, unit: str, *, peer: str | None = None,
