@@ -320,6 +320,7 @@ def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities
     # one Gauss–Newton step contracts the distance by the iteration's linear rate (about
     # 1/130 here; nonzero residuals make Gauss–Newton converge linearly)
     assert fixed < 0.05 * off, (off, fixed)
-    assert refined.n_simulations == plain.n_simulations + 2  # one refined, one plain run
+    # the last pass is a refined one instead of a rough one, then one plain run
+    assert refined.n_simulations == plain.n_simulations + 1
     # statistics from the refined sensitivities one (small) step back
     np.testing.assert_allclose(refined.std_err, exact.std_err, rtol=1e-3)

@@ -18,9 +18,11 @@ difference [f(x + h D, theta + h e_j) - f(x - h D, theta - h e_j)] / (2 h) (two
 evaluations, error O(h^2)). The state and its sensitivities are advanced together by the
 classical RK4 step of :func:`ornithopter.sim.flight.rk4_k`, each stage's directional
 difference taken at that stage's state along that stage's sensitivity increment, so S is
-the derivative of the *discrete* RK4 map (explicit Runge-Kutta methods commute with
-differentiation with respect to parameters and initial values, Hairer et al. sec. II.6),
-i.e. exactly what central differences of the whole simulator approximate. The RK4 step
+the derivative of the *discrete* RK4 map (differentiating each stage k_s = f(x + c_s h
+k_{s-1}) gives the same stage applied to the variational equations, so RK4 on the pair
+(x, S) and the derivative of RK4 on x coincide; Bock's "internal numerical
+differentiation"), i.e. exactly what central differences of the whole simulator
+approximate. The RK4 step
 renormalises the quaternion, q <- q_raw / |q_raw|; its derivative is applied to S too:
 S_q <- (I - q q^T) S_q_raw / |q_raw|.
 
@@ -30,7 +32,9 @@ place and restores them after each evaluation. So that the compiled RHS keeps it
 signature (read-only arrays), :func:`forward_sensitivity` makes private writable copies
 of the four parameter arrays, hands the RHS read-only *views* of those copies inside a
 FlightParams, and hands the kernel the writable copies: the model's own arrays are never
-touched and nothing is recompiled.
+touched and nothing is recompiled. (numba makes no no-alias assumption about array
+arguments, so a write through the copy is seen by the next read through the view; a stale
+read would zero f_theta, which the tests against simulator differences would catch.)
 
 Cost of one pass with n_d directions and n_s RK4 steps: 4 n_s (1 + n_d) RHS evaluations
 one-sided, 4 n_s (1 + 2 n_d) central (a plain simulation costs 4 n_s).

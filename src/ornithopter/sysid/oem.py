@@ -760,9 +760,10 @@ def output_error(
         iteration limit is reached.
     refine : bool, default True
         When the model's sensitivities are used and it offers ``refined_sensitivity``:
-        once converged, take one more Gauss–Newton step with the refined sensitivities
-        (one refined run and one plain run). Cheap sensitivities move the fixed point of
-        the iteration, g = Sᵀ R⁻¹ ν = 0, by their error; the refined step removes that.
+        once the steps are small (``ftol`` / ``xtol``) use the refined sensitivities, and
+        once converged take one more Gauss–Newton step with them (one plain run). Cheap
+        sensitivities move the fixed point of the iteration, g = Sᵀ R⁻¹ ν = 0, by their
+        error; the refined step removes that.
         The final statistics then use the refined sensitivities at the previous iterate
         (the step is a tiny fraction of a standard error).
 
@@ -839,6 +840,8 @@ def output_error(
     lev_steps = 0
     rel_step = np.inf
     it = 0
+    can_refine = refine and use_model and hasattr(model, "refined_sensitivity")
+    have_refined = False
     ys, ss = prob.sensitivities(q, use_model)
     small_step = False
     r_prev = None
@@ -903,8 +906,13 @@ def output_error(
         rel_step = float(np.max(np.abs(trial - q) / scale))
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
-        ys, ss = prob.sensitivities(q, use_model)
         small_step = rel_cost < ftol or rel_step < xtol
+        # once the steps are small, the refined sensitivities serve the rest (the final
+        # refined step then needs no extra run)
+        got = prob.sensitivities(q, use_model, refined=True) if (
+            small_step and can_refine) else None
+        have_refined = got is not None
+        ys, ss = got if have_refined else prob.sensitivities(q, use_model)
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
                f"(cost {costs[-1]:.6g}, last relative step {rel_step:.3g})")
@@ -912,8 +920,8 @@ def output_error(
             raise ConvergenceError(msg, residual=costs[-1], iterations=max_iter, last=q.copy())
         warnings.warn(msg, ConvergenceWarning, stacklevel=2)
     refined = None
-    if converged and refine and use_model and hasattr(model, "refined_sensitivity"):
-        refined = prob.sensitivities(q, use_model, refined=True)
+    if converged and can_refine:
+        refined = (ys, ss) if have_refined else prob.sensitivities(q, use_model, refined=True)
     if refined is not None:
         ys, ss = refined
         res = [m.y - y for m, y in zip(mans, ys)]
