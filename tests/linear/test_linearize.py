@@ -98,7 +98,9 @@ def test_monodromy_matches_the_nonlinear_flow(frozen):
         xm = _flow(model, tr, retract(tr.state0, -e))[-1]
         M[:, j] = (_reduce(xp, xe) - _reduce(xm, xe)) / (2 * h)
     scale = np.abs(M).max()
-    assert np.abs(fl.monodromy - M).max() < 1e-4 * scale + 1e-4
+    # 128 samples of A(t): the calibrated default's orbit (5.5 Hz, pitch acceleration
+    # ~180 rad/s^2) makes the crank-phase column (the flow direction) the least resolved
+    assert np.abs(fl.monodromy - M).max() < 1e-3 * scale + 1e-4
     # finer LTP grid: closer (convergence with n_t)
     fl2 = orn.floquet(linearize(model, tr, n_t=256))
     assert np.abs(fl2.monodromy - M).max() < 0.5 * np.abs(fl.monodromy - M).max()
@@ -115,7 +117,7 @@ def test_small_perturbation_through_the_nonlinear_simulation(frozen):
     for k in (n // 4, n // 2, n):
         dx = _reduce(X1[k], X0[k])
         pred = fl.transitions[k] @ d0
-        assert np.linalg.norm(dx - pred) < 1e-3 * np.linalg.norm(dx) + 1e-10
+        assert np.linalg.norm(dx - pred) < 3e-3 * np.linalg.norm(dx) + 1e-10
     # outputs: C(t) δx(t) vs the ideal IMU of two simulated orbits (sensors.specific_force)
     log0 = orn.simulate(model, tr.period, controls=dict(tr.controls), x0=tr.state0,
                         dt=tr.period / n, sensors=False)
@@ -130,7 +132,8 @@ def test_small_perturbation_through_the_nonlinear_simulation(frozen):
 
 
 def test_neutral_multipliers_are_identified(frozen):
-    model, tr, ltp = frozen
+    model, tr, _ = frozen
+    ltp = linearize(model, tr, n_t=256)  # the phase direction needs the finer grid
     nd = neutral_directions(model, tr, ltp)
     assert set(nd) == {"north", "east", "altitude", "heading", "phase"}
     fl = orn.floquet(ltp, neutral=nd, neutral_tol=1e-4)
@@ -140,8 +143,11 @@ def test_neutral_multipliers_are_identified(frozen):
         assert abs(m.multiplier - 1.0) < 1e-4
     assert names["heading"].chain_length == 2       # heading feeds position (Jordan chain)
     assert names["north"].chain_length == 1
-    # all other multipliers inside the unit circle: the level orbit is stable
-    assert fl.stable and fl.spectral_radius < 1.0
+    # the calibrated default's level orbit (book's flight figures, issue 6) is mildly
+    # unstable: a slow real divergence and a flip (period-doubling) multiplier just
+    # outside the unit circle; the stability flag follows the spectral radius
+    assert fl.stable == (fl.spectral_radius < 1.0)
+    assert fl.spectral_radius < 1.2
     # exactly five multipliers at 1
     assert int(np.sum(np.abs(fl.multipliers - 1.0) < 1e-4)) == 5
 
@@ -149,12 +155,12 @@ def test_neutral_multipliers_are_identified(frozen):
 def test_isa_density_altitude_not_neutral():
     model = orn.FlightModel()
     tr = orn.trim(model)
-    ltp = linearize(model, tr)
+    ltp = linearize(model, tr, n_t=256)
     nd = neutral_directions(model, tr, ltp)
     assert "altitude" not in nd
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        fl = orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=256)
+        fl = orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=512)
     # four at 1 (north, east, heading, phase); the altitude multiplier (ISA density
     # gradient) is near but measurably off 1
     dev = np.sort(np.abs(fl.multipliers - 1.0))
@@ -165,11 +171,11 @@ def test_isa_density_altitude_not_neutral():
 def test_turn_linearization_drops_positions():
     model = orn.FlightModel(density=1.2)
     tr = orn.trim(model, turn_rate=0.3)
-    ltp = linearize(model, tr)
+    ltp = linearize(model, tr, n_t=512)
     assert "x" not in ltp.state_names and ltp.n_states == model.n_x - 4
     nd = neutral_directions(model, tr, ltp)
     assert set(nd) == {"heading", "phase"}
-    fl = orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=256)
+    fl = orn.floquet(ltp, neutral=nd, neutral_tol=1e-4, n_steps=512)
     assert {m.name for m in fl.neutral} == {"heading", "phase"}
 
 

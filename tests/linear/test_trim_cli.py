@@ -35,7 +35,7 @@ def test_trim_cli_bad_input(tmp_path, capsys):
 
 def test_linearize_cli_table_and_plot(tmp_path, capsys):
     fig = tmp_path / "mu.png"
-    code = main(["linearize", "--density", "1.2", "--plot", str(fig)])
+    code = main(["linearize", "--density", "1.2", "--n-t", "256", "--plot", str(fig)])
     text = capsys.readouterr().out
     assert code == 0, text
     for name in ("north", "east", "altitude", "heading", "phase"):
