@@ -3,9 +3,10 @@
 Stages (SPEC §1; Grauer & Hubbard 2013, chapters 2-8, in the book's order):
 
 1. ``vehicle``    the vehicle and its mass properties over one stroke (SPEC §2 figures);
-2. ``flight``     a simulated flight test: orthogonal phase-optimised multisines on the
-                  throttle and the tail pitch (Morelli 2003), symmetric Dryden turbulence and
-                  the vehicle's sensor models with noise (SPEC §3-4);
+2. ``flight``     a simulated flight test from the periodic trim of level flight:
+                  orthogonal phase-optimised multisines on the throttle and the tail pitch
+                  (Morelli 2003), symmetric Dryden turbulence and the vehicle's sensor models
+                  with noise (SPEC §3-4);
 3. ``processing`` stroke detection, phase-averaged (ensemble) waveforms with ±σ bands and
                   attitude from the multiplicative EKF with the stroke-mean reference (SPEC §5);
 4. ``identification`` with :mod:`ornithopter.sysid.workflows`: the flapping drive (output
@@ -71,13 +72,6 @@ STAGES: tuple[tuple[str, str], ...] = (
     ("control", "LQR and periodic LQR"),
     ("closed_loop", "Closed-loop nonlinear simulation"),
 )
-
-#: Hand-tuned cruise of the embedded default (the starting state of the flight test):
-#: throttle [-], tail pitch and roll commands [rad], airspeed [m/s], pitch angle [rad].
-FLIGHT_TEST_CRUISE = MappingProxyType(
-    {"throttle": 0.8, "elevator": -0.25, "rudder": 0.0, "airspeed": 5.0, "pitch": 0.4}
-)
-
 
 # ----------------------------------------------------------------------------- results
 @dataclass(frozen=True)
@@ -194,7 +188,7 @@ class FlightTestStage:
     turbulence : tuple of float
         Dryden intensities (σ_u, σ_v, σ_w) [m/s].
     controls : mapping
-        Baseline controls.
+        Baseline controls (those of the periodic trim the flight starts on).
     """
 
     log: Any
@@ -421,25 +415,25 @@ def _stage_flight(ctx: dict) -> FlightTestStage:
     model = ctx.get("model") or FlightModel(ctx["vehicle"])
     ctx["model"] = model
     duration = 4.0 if ctx["quick"] else 10.0
-    cruise = FLIGHT_TEST_CRUISE
+    # the flight test starts on the periodic trim of level flight (the trim stage reuses it):
+    # the open-loop vehicle is unstable, so a start off the orbit departs within the record
+    sub = ctx["sub"]
+    tr = _trim(ctx)
+    sub(0.2)
     excited = tuple(k for k in ("throttle", "elevator") if k in model.input_names)
     amps = (0.08, 0.05)[: len(excited)]
     band = (0.3, 3.0)
     design = design_multisines(len(excited), duration, f_min=band[0], f_max=band[1],
-                               amplitude=amps, flap_frequency=model.vehicle.stroke.frequency)
+                               amplitude=amps, flap_frequency=float(tr.frequency))
     inputs = {name: (lambda t, i=i: design(t)[..., i]) for i, name in enumerate(excited)}
     # symmetric turbulence (no side gusts): the lateral states stay at zero, so the flight
-    # test stays a longitudinal one without a pilot (the open-loop vehicle is unstable)
+    # test stays a longitudinal one without a pilot
     sigma = (0.3, 0.0, 0.3)
-    wind = dryden_turbulence(airspeed=cruise["airspeed"], duration=duration, dt=1e-3,
+    wind = dryden_turbulence(airspeed=float(tr.airspeed), duration=duration, dt=1e-3,
                              seed=ctx["seed"], sigma=sigma, length=(50.0, 50.0, 50.0))
-    controls = {k: float(cruise[k]) for k in model.input_names if k in cruise}
-    servo_u = [controls.get(s.input, 0.0) for s in model.actuators.servos]
-    x0 = model.initial_state(airspeed=cruise["airspeed"], pitch=cruise["pitch"],
-                             throttle=cruise["throttle"], servo_u=servo_u)
-    sub = ctx["sub"]
-    log = simulate(model, duration, inputs, controls=controls, x0=x0, wind=wind,
-                   seed=ctx["seed"], progress=lambda f: sub(0.9 * f))
+    controls = {k: float(v) for k, v in tr.controls.items()}
+    log = simulate(model, duration, inputs, controls=controls, x0=np.asarray(tr.state0),
+                   wind=wind, seed=ctx["seed"], progress=lambda f: sub(0.2 + 0.7 * f))
     return FlightTestStage(log=log, duration=duration, excited=excited,
                            amplitudes=tuple(float(a) for a in amps), band=band,
                            turbulence=sigma, controls=MappingProxyType(controls))
@@ -701,11 +695,22 @@ def _stage_identification(ctx: dict) -> IdentificationStage:
     return IdentificationStage(models=tuple(models), skipped=tuple(skipped))
 
 
-def _stage_trim(ctx: dict) -> TrimStage:
+def _trim(ctx: dict) -> Any:
+    """The periodic trim of level flight (computed once: the flight test starts on it)."""
     from ornithopter.linear import trim as trim_fn
 
-    model = ctx["model"]
-    tr = trim_fn(model, n_steps=100 if ctx["quick"] else 200)
+    if "periodic_trim" not in ctx:
+        try:
+            ctx["periodic_trim"] = trim_fn(ctx["model"], n_steps=100 if ctx["quick"] else 200)
+        except Exception as exc:  # both stages that need it report the same failure
+            ctx["periodic_trim"] = exc
+    if isinstance(ctx["periodic_trim"], Exception):
+        raise ctx["periodic_trim"]
+    return ctx["periodic_trim"]
+
+
+def _stage_trim(ctx: dict) -> TrimStage:
+    tr = _trim(ctx)
     orbit = tr.orbit
     q_amp = float(0.5 * np.ptp(np.asarray(orbit["gyro_y"])))
     a_amp = float(0.5 * np.ptp(np.asarray(orbit["acc_z"])))

@@ -135,10 +135,11 @@ def _flight(b: _Builder, f: Any) -> None:
         ("multisine peak amplitudes [-, rad]", ", ".join(_fmt(a) for a in f.amplitudes)),
         ("excitation band [Hz]", f"{_fmt(f.band[0])} – {_fmt(f.band[1])}"),
         ("Dryden σ (u, v, w) [m/s]", ", ".join(_fmt(s) for s in f.turbulence)),
-        *((f"baseline {k} [{'-' if k == 'throttle' else 'rad'}]", _fmt(v))
+        *((f"baseline (trim) {k} [{'-' if k == 'throttle' else 'rad'}]", _fmt(v))
           for k, v in f.controls.items()),
-    ], "Flight-test design: orthogonal phase-optimised multisines away from the flapping "
-       "harmonics, symmetric turbulence, the vehicle file's sensors with noise")
+    ], "Flight-test design: from the periodic trim of level flight, orthogonal "
+       "phase-optimised multisines away from the flapping harmonics, symmetric turbulence, "
+       "the vehicle file's sensors with noise")
     b.figure(lambda: F.plot_flight_test(f),
              "Simulated flight test: multisine inputs on throttle and tail pitch, pitch "
              "rate (true and gyro) and airspeed.")
