@@ -214,9 +214,10 @@ def run() -> dict:
              f"({n_lsj} runs + {lsj.njev} sensitivity passes). Forward sensitivity "
              "equations: built (ornithopter.sim.sensitivity). least_squares' trust region "
              "accepts steps on cost decreases, which a 20 000-residual cost resolves only to "
-             "~1e-16 relative, i.e. ~1e-6 sigma from the minimum even with an accurate jac; "
-             "its finite-difference Jacobians of whole 20 s runs add rounding that the flight "
-             "amplifies (~1e-5 sigma). The 'step left' rows (Gauss-Newton step to the "
+             "~1e-16 relative, so even with an accurate jac it can stop up to ~1e-6 sigma "
+             "short (seen in some runs); its finite-difference Jacobians of whole 20 s runs "
+             "carry rounding that the flight amplifies (1e-6..1e-5 sigma short). The 'step "
+             "left' rows (Gauss-Newton step to the "
              "fixed-weight minimum, central-JVP sensitivities) say which estimate stopped "
              "short. Wall times on a shared machine: compare with best-of-N ratios")
     return {"name": "identify", "results": res, "notes": notes}
