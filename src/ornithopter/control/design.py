@@ -97,10 +97,13 @@ LATERAL_STATES = ("att_x", "v", "p", "r", "tail_roll_servo_pos", "tail_roll_serv
 LONGITUDINAL_CHANNELS = ("gyro_y", "acc_x", "acc_z", "mag_x", "mag_z")
 #: Process-noise intensities of the periodic Kalman filter's design model, per state
 #: [state units / √s]: W = h diag(σ²) per sample of length h (gusts and model error enter
-#: the velocity and rate equations; small terms elsewhere keep every mode excited).
+#: the velocity and rate equations; small terms elsewhere keep every mode excited). The
+#: lateral ones are larger: with the rate-limited rudder servo (not in the linear model)
+#: a filter that trusts its lateral model more drove the rudder into saturation and a
+#: limit cycle in the nonlinear loop (v 0.5, p and r 2 there; found by trial).
 PROCESS_NOISE: Mapping[str, float] = {
-    "att_x": 0.2, "att_y": 0.2, "att_z": 0.2, "u": 0.5, "v": 0.5, "w": 0.5, "p": 2.0,
-    "q": 2.0, "r": 2.0, "flap_freq": 0.2, "tail_pitch_servo_pos": 0.02,
+    "att_x": 0.2, "att_y": 0.2, "att_z": 0.2, "u": 0.5, "v": 2.0, "w": 0.5, "p": 6.0,
+    "q": 2.0, "r": 6.0, "flap_freq": 0.2, "tail_pitch_servo_pos": 0.02,
     "tail_pitch_servo_rate": 0.5, "tail_roll_servo_pos": 0.02, "tail_roll_servo_rate": 0.5}
 #: Design kinds of :func:`design`.
 KINDS = ("lqr", "periodic", "filtered", "periodic_lqg")

@@ -35,9 +35,9 @@ outputs at the same stroke phase, and a stroke-synchronous periodic Kalman filte
 command actually applied (after saturation). The measured specific force uses the input in
 force at t_k (the previous command): the sample precedes the new command.
 
-The per-sample controller arithmetic (reference point, attitude error, measurement and
-filter, gain, saturation) is one compiled function (:func:`_control_k`) between the RK4
-calls.
+The whole sampled loop is compiled (:func:`_loop_k`): per sample the controller
+arithmetic (reference point, attitude error, measurement and filter, gain, saturation;
+:func:`_control_k`) and the RK4 calls of the two constant-input pieces.
 """
 
 from __future__ import annotations
@@ -661,6 +661,64 @@ def _control_k(k, x, xd, orbit, ph, phase0, disp, i_x, K, gains, window, dev, no
     return phase, False
 
 
+@njit(cache=True)
+def _loop_k(x0, dt, n_steps, s_h, d, P, X, Ug, tk, phase, dev, est, meas, cmd, raw, orbit,
+            ph, phase0, disp, i_x, K, gains, window, noise_x, u_trim, i_u, lo, hi, max_dev,
+            lqg, Ae, Be, Ce, Me, g_r, g_g, g_a, g_m, g_b, yref, i_y, y_bias, y_noise):
+    """The sampled loop (module docstring) compiled: per sample one :func:`_control_k`,
+    then the ZOH pieces before and after the delay, each one :func:`rk4_k` call (the input
+    switches on a step boundary). Fills X, Ug and the per-sample arrays; returns (samples
+    done, last valid step, diverged, command in force at the end)."""
+    n_samp = tk.size
+    nu = u_trim.size
+    x = x0.copy()
+    u_prev = u_trim.copy()
+    u = np.empty(nu)
+    zhat = np.zeros(gains.shape[2] if lqg else 1)
+    xd = np.zeros(x0.size)
+    p = i_y.size
+    y_err = np.zeros(p)
+    Ub = np.empty((2 * s_h + 1, nu))
+    for k in range(n_samp):
+        i0 = k * s_h
+        tk[k] = i0 * dt
+        if lqg:
+            xd = flight_rhs_k(tk[k], x, u_prev, P)
+            for c in range(p):
+                y_err[c] = y_bias[c] + y_noise[k, c]
+        ph_k, bad = _control_k(k, x, xd, orbit, ph, phase0, disp, i_x, K, gains, window, dev,
+                               noise_x[k], u_prev, u_trim, i_u, lo, hi, max_dev, lqg, Ae, Be,
+                               Ce, Me, zhat, g_r, g_g, g_a, g_m, g_b, yref, i_y, y_err,
+                               est[k], meas[k], u, raw[k])
+        phase[k] = ph_k
+        if bad:
+            return k, i0, True, u_prev
+        cmd[k] = u
+        i_end = min(i0 + s_h, n_steps)
+        i_sw = min(i0 + d, i_end)
+        for piece in range(2):
+            a = i0 if piece == 0 else i_sw
+            b = i_sw if piece == 0 else i_end
+            if b <= a:
+                continue
+            uu = u_prev if piece == 0 else u
+            for r in range(2 * (b - a) + 1):
+                Ub[r] = uu
+            Xs, ok = rk4_k(x, a * dt, dt, b - a, Ub[: 2 * (b - a) + 1], P)
+            for r in range(a, b):
+                Ug[r] = uu
+            if not ok:
+                for r in range(1, b - a + 1):
+                    if not np.all(np.isfinite(Xs[r])):
+                        return k + 1, a + r - 1, True, uu.copy()
+                    X[a + r] = Xs[r]
+                return k + 1, b - 1, True, uu.copy()
+            X[a + 1: b + 1] = Xs[1:]
+            x = Xs[-1].copy()
+        u_prev = u.copy()
+    return n_samp, n_steps, False, u_prev
+
+
 def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | OutputFeedback,
                          duration: float, *, trim: Any, x0: np.ndarray | None = None,
                          dx0: ArrayLike | None = None, wind: WindField | None = None,
@@ -788,7 +846,7 @@ def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | Outpu
     raw = np.empty((n_samp, model.n_u))
     phase0 = float(orbit[0, N_BASE + 1])
     disp = np.ascontiguousarray(orbit[-1, 0:3] - orbit[0, 0:3])
-    G = np.ascontiguousarray(controller.gains)
+    G = np.array(controller.gains, dtype=float)   # writable copies: one compiled signature
     # output feedback: filter model, avionics geometry, reference outputs, sensor errors
     if lqg:
         av = avionics(model)
@@ -798,7 +856,7 @@ def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | Outpu
         i_y = np.array([AVIONICS_CHANNELS.index(c) for c in controller.channels],
                        dtype=np.int64)
         p = i_y.size
-        Ae, Be, Ce, Me = (np.ascontiguousarray(a) for a in
+        Ae, Be, Ce, Me = (np.array(a, dtype=float) for a in
                           (controller.A, controller.B, controller.C, controller.M))
         yref = _orbit_outputs(model, orbit, u_trim, av)
         if sensor_errors == "none":
@@ -813,7 +871,6 @@ def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | Outpu
                                            av.mag_dcm, av.field_ned))
         est = np.full((n_samp, n_c), np.nan)
         meas = np.full((n_samp, p), np.nan)
-        nz = G.shape[2]
     else:
         i_y = np.zeros(0, dtype=np.int64)
         p = 0
@@ -822,53 +879,15 @@ def simulate_closed_loop(model: FlightModel, controller: SampledFeedback | Outpu
         y_bias = np.zeros(0)
         y_noise = np.zeros((n_samp, 0))
         geom = (np.zeros(3), np.eye(3), np.eye(3), np.eye(3), np.zeros(3))
-        est = meas = np.zeros((n_samp, 0))
-        nz = 1
+        est = np.zeros((n_samp, 0))
+        meas = np.zeros((n_samp, 0))
     noise_x = (sig * rng.standard_normal((n_samp, n_c)) if sig is not None
                else np.zeros((n_samp, n_c)))
-    zhat = np.zeros(nz)
-    xd = np.zeros(model.n_x)
-    y_err = np.zeros(p)
-    u_prev = u_trim.copy()
-    u = np.empty(model.n_u)
-    x = xa.copy()
-    Ubuf = np.empty((2 * s_h + 1, model.n_u))
-    diverged = False
-    last = n_steps
-    k_done = n_samp
-    for k in range(n_samp):
-        i0 = k * s_h
-        tk[k] = i0 * dt
-        if lqg:
-            xd = flight_rhs_k(tk[k], x, u_prev, P)
-            y_err = y_bias + y_noise[k]
-        phase[k], bad = _control_k(
-            k, x, xd, orbit, ph, phase0, disp, i_x, K, G, controller.window, dev, noise_x[k],
-            u_prev, u_trim, i_u, lo, hi, max_deviation, lqg, Ae, Be, Ce, Me, zhat, *geom,
-            yref, i_y, y_err, est[k], meas[k], u, raw[k])
-        if bad:
-            diverged, last, k_done = True, i0, k
-            break
-        cmd[k] = u
-        # ZOH after the delay: u_prev on [t_k, t_k + τ), u on [t_k + τ, t_{k+1} + τ)
-        i_end = min(i0 + s_h, n_steps)
-        ok = True
-        for a, b, uu in ((i0, min(i0 + d, i_end), u_prev), (min(i0 + d, i_end), i_end, u)):
-            if b <= a:
-                continue
-            Ub = Ubuf[: 2 * (b - a) + 1]
-            Ub[:] = uu
-            Xs, ok = rk4_k(x, a * dt, dt, b - a, Ub, P)
-            X[a + 1: b + 1] = Xs[1:]
-            Ug[a:b] = uu
-            if not ok:
-                break
-            x = Xs[-1].copy()
-        u_prev = u.copy()
-        if not ok:
-            bad_rows = np.flatnonzero(~np.all(np.isfinite(X[: i_end + 1]), axis=1))
-            diverged, last, k_done = True, int(bad_rows[0]) - 1, k + 1
-            break
+    ctl = (np.array(orbit), np.array(ph), phase0, disp, i_x, K, G, controller.window,
+           noise_x, np.array(u_trim), i_u, lo, hi, float(max_deviation), lqg, Ae, Be, Ce, Me,
+           *geom, yref, i_y, y_bias, y_noise)
+    k_done, last, diverged, u_prev = _loop_k(xa, float(dt), n_steps, s_h, d, P, X, Ug, tk,
+                                            phase, dev, est, meas, cmd, raw, *ctl)
     Ug[last] = u_prev
     t = np.arange(last + 1) * dt
     Xl = X[: last + 1]
