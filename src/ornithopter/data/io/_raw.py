@@ -20,7 +20,7 @@ import numpy as np
 
 from ornithopter.errors import LogError
 
-__all__ = ["RawTable", "atomic_write"]
+__all__ = ["RawTable", "atomic_write", "existing_source"]
 
 
 @dataclass(frozen=True)
@@ -117,3 +117,17 @@ def atomic_write(path: str | os.PathLike[str], writer: Callable[[Path], None]) -
             os.fsync(fh.fileno())
         os.replace(tmp, dest)
     return dest
+
+
+def existing_source(path: str | os.PathLike[str]) -> str:
+    """``str(path)`` of a file that exists (the readers' name for it in messages).
+
+    Raises
+    ------
+    LogError
+        If there is no such file.
+    """
+    src = str(path)
+    if not Path(path).exists():
+        raise LogError(f"{src}: no such file")
+    return src

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ornithopter.data.io._raw import RawTable, atomic_write
+from ornithopter.data.io._raw import RawTable, atomic_write, existing_source
 from ornithopter.errors import LogError, LogWarning
 from ornithopter.log import FlightLog, meta_to_json
 
@@ -54,9 +54,7 @@ def read_hdf5(path: str | Path, *, time: str | None = None) -> RawTable:
     """
     import h5py
 
-    src = str(path)
-    if not Path(path).exists():
-        raise LogError(f"{src}: no such file")
+    src = existing_source(path)
     found: list[tuple[str, np.ndarray, str | None, str | None]] = []
     meta: dict[str, Any] = {}
     order: list[str] = []

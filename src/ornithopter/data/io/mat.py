@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ornithopter.data.io._raw import RawTable, atomic_write
+from ornithopter.data.io._raw import RawTable, atomic_write, existing_source
 from ornithopter.errors import LogError, LogWarning
 from ornithopter.log import FlightLog, meta_to_json
 
@@ -75,10 +75,8 @@ def read_mat(path: str | Path, *, time: str | None = None) -> RawTable:
     """
     import scipy.io
 
-    src = str(path)
+    src = existing_source(path)
     p = Path(path)
-    if not p.exists():
-        raise LogError(f"{src}: no such file")
     with open(p, "rb") as fh:
         head = fh.read(1024)
     if _HDF5_SIGNATURE in head[:1024]:

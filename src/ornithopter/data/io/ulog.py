@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ornithopter.data.io._raw import RawTable
+from ornithopter.data.io._raw import RawTable, existing_source
 from ornithopter.errors import LogError
 from ornithopter.log import FlightLog
 
@@ -84,9 +84,7 @@ def read_ulog(path: str | Path, *, topics: Iterable[str] | None = None) -> RawTa
     """
     from pyulog import ULog
 
-    src = str(path)
-    if not Path(path).exists():
-        raise LogError(f"{src}: no such file")
+    src = existing_source(path)
     topic_list = list(topics) if topics is not None else None
     try:
         # pyulog prints diagnostics on damaged files; keep them off our stdout
