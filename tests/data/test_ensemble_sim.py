@@ -23,7 +23,11 @@ def test_strokes_and_phase_average_match_the_trim_orbit(trimmed_flight):
     trim, log = trimmed_flight
     st = strokes_from_wing_angle(log.t, log["wing_angle"])
     assert st.n_strokes >= 30
-    np.testing.assert_allclose(st.period, trim.period, rtol=1e-4)
+    # each edge is timed by interpolation between 1 ms samples: a period is within a tenth
+    # of a sample of the trim's (the errors alternate with the sampling phase), their mean
+    # much closer
+    np.testing.assert_allclose(st.period, trim.period, atol=1e-4)
+    assert abs(np.mean(st.period) - trim.period) < 1e-5
     orbit = trim.orbit
     ph = (orbit.t - orbit.t[0]) / trim.period
     for ch in ("q", "wing_angle"):
