@@ -13,8 +13,11 @@ from ornithopter.sim.inputs import Doublet
 from ornithopter.sysid.workflows.actuator import identify_drive, identify_servo
 
 DT = 1e-3  # simulation step [s]; the sensors' anti-alias filters run at this rate
-# the default vehicle file: drive gain 6 Hz, offset 0, tau 0.2 s; servos wn 35 rad/s, zeta 0.7
-DRIVE = np.array([6.0, 0.0, 0.2])
+# the default vehicle file's drive (gain [Hz per unit throttle], offset [Hz], tau [s]);
+# servos wn 35 rad/s, zeta 0.7
+_D = next(a.params for a in orn.load_vehicle().actuators if a.kind == "flapping_drive")
+DRIVE = np.array([_D["gain"], _D["offset"], _D["time_constant"]])
+F_CRUISE = _D["gain"] * 0.8 + _D["offset"]  # flapping frequency at the 0.8 throttle cruise [Hz]
 
 
 def _throttle(t):
@@ -55,11 +58,12 @@ def test_drive_true_wing_angle_recovers_file_values(flight):
 
 
 def test_drive_from_noisy_sensor_with_filter_delay(flight):
-    d = identify_drive(flight, edge_delay=_wing_sensor_delay(4.8))
+    d = identify_drive(flight, edge_delay=_wing_sensor_delay(F_CRUISE))
     assert np.all(np.abs(d.theta - DRIVE) < 3 * d.std_err), (d.theta, d.std_err)
     # without the delay correction the lag comes out longer by about the delay
     d0 = identify_drive(flight)
-    assert d0.time_constant - d.time_constant == pytest.approx(_wing_sensor_delay(4.8), rel=0.5)
+    lag = _wing_sensor_delay(F_CRUISE)
+    assert d0.time_constant - d.time_constant == pytest.approx(lag, rel=0.5)
     assert "tau" in d.table()
 
 

@@ -99,7 +99,8 @@ def test_regression_truth_recovered_within_three_sigma(lumped):
             assert term == "1" or term in res.selected, (out, term, res.selected)
         for n, v, s in zip(res.fit.names, res.fit.theta, res.fit.std_err_corrected):
             key = "1" if n == "bias" else n
-            assert abs(v - truth.get(key, 0.0)) < 3 * s, (out, n, v, s)
+            # 3.3 sigma: a family-wise 99 % bound over the ~10 coefficients (Bonferroni)
+            assert abs(v - truth.get(key, 0.0)) < 3.3 * s, (out, n, v, s)
     assert "wing CZ" in ident.table()
 
 
