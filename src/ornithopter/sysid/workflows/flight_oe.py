@@ -145,7 +145,8 @@ class FlightOutputErrorModel:
         How output sensitivities are computed (module docstring).
     sensitivity_step : float, optional
         Relative step of the directional differences, h_j = step * max(|theta_j|, 1)
-        (default :data:`ornithopter.sim.sensitivity.STEP_ONE_SIDED` or ``STEP_CENTRAL``).
+        (default :data:`ornithopter.sim.sensitivity.STEP_ONE_SIDED` or ``STEP_CENTRAL``;
+        the central refinement pass of ``"forward"`` keeps ``STEP_CENTRAL``).
 
     Attributes
     ----------
