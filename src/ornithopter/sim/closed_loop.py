@@ -941,22 +941,51 @@ def _retract(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def _stroke_deviation_k(X, t, ref0, disp, phase0, i_x):
+    """Compiled :func:`_stroke_deviation`: times and deviations at the integer crossings."""
+    n = X.shape[0]
+    cnt = 0
+    for i in range(n - 1):
+        if math.floor(X[i + 1, N_BASE + 1] - phase0 + 1e-12) > \
+                math.floor(X[i, N_BASE + 1] - phase0 + 1e-12):
+            cnt += 1
+    times = np.empty(cnt)
+    devs = np.empty((cnt, i_x.size))
+    x = np.empty(X.shape[1])
+    ref = np.empty(X.shape[1])
+    dx = np.empty(X.shape[1] - 1)
+    j = 0
+    for i in range(n - 1):
+        ci = X[i, N_BASE + 1] - phase0
+        cn = X[i + 1, N_BASE + 1] - phase0
+        ni = math.floor(ci + 1e-12)
+        nn = math.floor(cn + 1e-12)
+        if nn <= ni:
+            continue
+        w = (nn - ci) / (cn - ci)
+        for a in range(X.shape[1]):
+            x[a] = (1.0 - w) * X[i, a] + w * X[i + 1, a]
+        nq = math.sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + x[6] ** 2)
+        for a in range(3, 7):
+            x[a] /= nq
+        for a in range(X.shape[1]):
+            ref[a] = ref0[a]
+        for a in range(3):
+            ref[a] += nn * disp[a]
+        ref[N_BASE + 1] = phase0 + nn
+        times[j] = t[i] + w * (t[i + 1] - t[i])
+        _error_k(x, ref, dx)
+        for a in range(i_x.size):
+            devs[j, a] = dx[i_x[a]]
+        j += 1
+    return times, devs
+
+
 def _stroke_deviation(X: np.ndarray, t: np.ndarray, orbit: np.ndarray, phase0: float,
                       i_x: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     """Deviation from the orbit's phase-0 state where the crank phase crosses an integer."""
-    c = X[:, N_BASE + 1] - phase0
-    n = np.floor(c + 1e-12)
-    idx = np.flatnonzero(n[1:] > n[:-1])
-    times, devs = [], []
-    for i in idx:
-        w = (n[i + 1] - c[i]) / (c[i + 1] - c[i])
-        x = (1.0 - w) * X[i] + w * X[i + 1]
-        x[3:7] = quat_normalize(x[3:7])
-        ref = orbit[0].copy()
-        ref[0:3] += n[i + 1] * (orbit[-1, 0:3] - orbit[0, 0:3])
-        ref[N_BASE + 1] = phase0 + n[i + 1]
-        times.append(t[i] + w * (t[i + 1] - t[i]))
-        devs.append(_error(x, ref)[list(i_x)])
-    if not times:
-        return np.zeros(0), np.zeros((0, len(i_x)))
-    return np.array(times), np.array(devs)
+    disp = np.ascontiguousarray(orbit[-1, 0:3] - orbit[0, 0:3])
+    return _stroke_deviation_k(np.ascontiguousarray(X), np.ascontiguousarray(t),
+                               np.array(orbit[0]), disp, float(phase0),
+                               np.asarray(i_x, dtype=np.int64))
