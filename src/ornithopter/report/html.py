@@ -11,7 +11,6 @@ from __future__ import annotations
 import base64
 import io
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -344,15 +343,12 @@ def write_report(result: Any, path: str | Path, **options: Any) -> Path:
     unknown = set(options) - {"title", "dpi"}
     if unknown:
         raise TypeError(f"write_report() got unexpected keyword arguments {sorted(unknown)}")
+    from ornithopter.data.io._raw import atomic_write
+
     text = render_report(result, **options)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+
+    def writer(tmp: Path) -> None:
+        tmp.write_text(text, encoding="utf-8")
         os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+
+    return atomic_write(out, writer)

@@ -10,8 +10,6 @@ otherwise each body is drawn as a stick from its joint to its CoM.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -230,15 +228,8 @@ def save_figure(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
     pathlib.Path
         The written path.
     """
+    from ornithopter.data.io._raw import atomic_write
+
     out = check_figure_path(path)
-    fmt = out.suffix.lower()
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=fmt)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format=fmt[1:], dpi=dpi)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+    fmt = out.suffix.lower()[1:]
+    return atomic_write(out, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
