@@ -14,12 +14,11 @@ from ornithopter.cli import main
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("process")
-    from ornithopter.cli.simulate import DEFAULT_CRUISE as c
-
     model = orn.FlightModel(orn.load_vehicle())
-    x0 = model.initial_state(airspeed=c["airspeed"], pitch=c["pitch"], throttle=c["throttle"])
-    log = orn.simulate(model, 4.0, x0=x0, seed=1, controls={
-        k: c[k] for k in ("throttle", "elevator", "rudder")})
+    # trimmed level flight (the hand-tuned cruise start dives through large attitude
+    # changes with the calibrated default vehicle)
+    tr = orn.trim(model)
+    log = orn.simulate(model, 4.0, x0=tr.state0, seed=1, controls=dict(tr.controls))
     path = d / "flight.parquet"
     orn.write_log(log, path)
     return d, log, path
