@@ -87,16 +87,16 @@ _OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp",
 
 
 @njit(**_OPTS)
-def _put(tab, idx, value, r_coef, p_tab, drive, servo):
-    """Write ``value`` into entry ``idx`` of parameter table ``tab`` (``TABLES``)."""
+def _put(tab, i0, i1, i2, value, r_coef, p_tab, drive, servo):
+    """Write ``value`` into entry (i0, i1, i2) of parameter table ``tab`` (``TABLES``)."""
     if tab == 0:
-        r_coef[idx[0], idx[1], idx[2]] = value
+        r_coef[i0, i1, i2] = value
     elif tab == 1:
-        p_tab[idx[0], idx[1]] = value
+        p_tab[i0, i1] = value
     elif tab == 2:
-        drive[idx[0]] = value
+        drive[i0] = value
     elif tab == 3:
-        servo[idx[0], idx[1]] = value
+        servo[i0, i1] = value
 
 
 @njit(**_OPTS)
@@ -166,6 +166,7 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
     Ub = borrow(U)
     noaux = borrow(noaux0)
     r_coef, p_tab, drive, servo = borrow(r_coef0), borrow(p_tab0), borrow(drive0), borrow(servo0)
+    tab, idx, value, h = borrow(tab), borrow(idx), borrow(value), borrow(h)
     x, xt, xp, fp = V[0], V[1], V[2], V[3]
     K = V[4:8]
     s, Dt = Mx[0], Mx[1]
@@ -225,11 +226,13 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
                     for i in range(nx):
                         xp[i] = xt[i] + hj * Dt[j, i]
                     if tab[j] >= 0:
-                        _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
+                        _put(tab[j], idx[j, 0], idx[j, 1], idx[j, 2], value[j] + hj,
+                             r_coef, p_tab, drive, servo)
                 _evaluate_i(ts, xp, Ub[row], Pb, W, kst if e == 0 else fp, noaux)
                 if e > 0:
                     if tab[j] >= 0:
-                        _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
+                        _put(tab[j], idx[j, 0], idx[j, 1], idx[j, 2], value[j],
+                             r_coef, p_tab, drive, servo)
                     if not central:
                         inv = 1.0 / h[j]
                         for i in range(nx):
@@ -307,14 +310,16 @@ def aux_sensitivity_k(T, X, S, U, P, tables, tab, idx, value, h, central):
             for i in range(nx):
                 xp[i] = X[k, i] + hj * S[k, j, i]
             if tab[j] >= 0:
-                _put(tab[j], idx[j], value[j] + hj, r_coef, p_tab, drive, servo)
+                _put(tab[j], idx[j, 0], idx[j, 1], idx[j, 2], value[j] + hj,
+                     r_coef, p_tab, drive, servo)
             _evaluate(T[k], xp, U[k], P, W, xdot, ap)
             n_eval += 1
             if central:
                 for i in range(nx):
                     xp[i] = X[k, i] - hj * S[k, j, i]
                 if tab[j] >= 0:
-                    _put(tab[j], idx[j], value[j] - hj, r_coef, p_tab, drive, servo)
+                    _put(tab[j], idx[j, 0], idx[j, 1], idx[j, 2], value[j] - hj,
+                         r_coef, p_tab, drive, servo)
                 _evaluate(T[k], xp, U[k], P, W, xdot, am)
                 n_eval += 1
                 for c in range(m):
@@ -323,7 +328,7 @@ def aux_sensitivity_k(T, X, S, U, P, tables, tab, idx, value, h, central):
                 for c in range(m):
                     dout[k, j, c] = (ap[c] - out[k, c]) / hj
             if tab[j] >= 0:
-                _put(tab[j], idx[j], value[j], r_coef, p_tab, drive, servo)
+                _put(tab[j], idx[j, 0], idx[j, 1], idx[j, 2], value[j], r_coef, p_tab, drive, servo)
     return out, dout, n_eval
 
 
