@@ -63,7 +63,7 @@ ACTUATOR_KINDS = ("flapping_drive", "servo")
 # guarded), FMA contraction and reciprocal multiplication allowed, NaN/inf semantics kept.
 _OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def drive_derivative_k(par: np.ndarray, f: float, throttle: float) -> tuple[float, float]:
     """(df/dt [Hz/s], dphi/dt [cycles/s]) at frequency ``f`` [Hz] and ``throttle`` [0-1].
 
@@ -74,7 +74,7 @@ def drive_derivative_k(par: np.ndarray, f: float, throttle: float) -> tuple[floa
     return (fc - f) / par[2], f
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def crank_wing_k(phi: float, f: float, fdot: float, mean: float, a: np.ndarray,
                  b: np.ndarray) -> tuple[float, float, float]:
     """Wing angle [rad], rate [rad/s], acceleration [rad/s^2] from the crank phase.
@@ -96,7 +96,7 @@ def crank_wing_k(phi: float, f: float, fdot: float, mean: float, a: np.ndarray,
     return th, d1 * f, d2 * f * f + d1 * fdot
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def servo_derivative_k(par: np.ndarray, x: float, v: float,
                        u: float) -> tuple[float, float, float]:
     """Servo (dx/dt, dv/dt, joint acceleration) at state (``x`` [rad], ``v`` [rad/s]) and

@@ -138,7 +138,7 @@ def aero_wrenches_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray, r
     return out
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def aero_wrenches_add_k(tab: AeroTables, body_vel: np.ndarray, wind_b: np.ndarray,
                         rho: float, phase: float, wing_angle: float, wing_rate: float,
                         out: np.ndarray) -> None:

@@ -191,7 +191,7 @@ def strip_loads_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
     return out
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def strip_wrenches_add_k(s_body: np.ndarray, s_tab: np.ndarray, body_vel: np.ndarray,
                          wind_b: np.ndarray, rho: float, phase: float,
                          out: np.ndarray) -> None:

@@ -111,7 +111,7 @@ def plate_loads_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
     return out
 
 
-@njit(**_OPTS)
+@njit(inline="always", **_OPTS)
 def plate_wrenches_add_k(p_body: np.ndarray, p_tab: np.ndarray, body_vel: np.ndarray,
                          wind_b: np.ndarray, rho: float, out: np.ndarray) -> None:
     """Add the plates' wrenches about each body origin to ``out`` (n_b, 6) (no allocation).

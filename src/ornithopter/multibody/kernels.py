@@ -215,7 +215,7 @@ def body_poses_k(tree, theta):
     return R, o
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _velocities(tree, E, v, V):
     """V[i] = [v_i; w_i], twist of body frame i in its own axes."""
     nb = tree.mass.shape[0]

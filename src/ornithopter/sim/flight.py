@@ -141,7 +141,7 @@ class FlightParams(NamedTuple):
     added_mass: np.ndarray = _NO_ADDED_MASS
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dcm_nb(q0, q1, q2, q3, C):
     """Fill C (3, 3) with C_nb of a unit quaternion (DESIGN.md formula)."""
     C[0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
