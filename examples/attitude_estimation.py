@@ -12,8 +12,8 @@ import ornithopter as orn
 from ornithopter.rotations import quat_conjugate, quat_multiply
 
 model = orn.FlightModel()
-x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
-log = orn.simulate(model, 3.0, controls={"throttle": 0.8, "elevator": -0.25}, x0=x0, seed=2)
+trim = orn.trim(model)  # trimmed level flight: the orbit's large pitch and heave oscillations
+log = orn.simulate(model, 3.0, controls=dict(trim.controls), x0=trim.state0, seed=2)
 
 imu = np.column_stack([log[k] for k in ("gyro_x", "gyro_y", "gyro_z",
                                         "acc_x", "acc_y", "acc_z")])
