@@ -16,17 +16,65 @@ tagged ``[cal]`` in the file). It
    with the mass properties computed by ``MultibodySystem(veh).mass_properties(p)``;
 3. places the fuselage origin (the reference point) at the composite CoM with the wings
    at the mean stroke angle and the tail neutral (DESIGN.md), with the avionics package
-   centred on the IMU location of the file's sensors section (given from that point);
-4. rewrites the ``[cal]`` values of the TOML file in place (comments and every section
+   centred on the IMU location (``IMU_LOCATION``, given from that point);
+4. flight stage: trims the vehicle in level flight at 8 m/s (``orn.trim``, the library's
+   default) and measures, in the periodic orbit, the pitch-rate amplitude (noise-free gyro
+   q) and the heave-acceleration amplitude (noise-free accelerometer z at the IMU), each
+   half the peak-to-peak of the phase-averaged waveform over one stroke (SPEC.md section
+   2: 5.62 rad/s and 46.1 m/s^2); solves the sail's tip twist amplitude for the heave
+   target (secant, each trim continued from the previous orbit); the mass stage does not
+   depend on it, so the mass targets keep holding;
+5. rewrites the ``[cal]`` values of the TOML file in place (comments and every section
    it does not own are kept byte for byte; atomic write).
+
+Flight stage: what sets the two amplitudes, and the choices
+    * Heave. The fuselage's vertical acceleration is the sum of the wings' inertial
+      reaction (the composite CoM stays on its path while the wings swing, so the
+      fuselage moves opposite to the CoM excursion: about (0.03 m / 2) (2 pi f)^2, 15-18
+      m/s^2 at 5-5.5 Hz, fixed by the mass target), the oscillating wing lift (a quarter
+      stroke later, so the two add in quadrature) and the lever-arm term -q_dot x_imu of
+      the IMU's distance from the reference point. With the old default (3.5 Hz, tip
+      twist 0.5 rad, IMU 0.03 m ahead) it came to 13.5 m/s^2 and the pitch rate to 1.45
+      rad/s.
+    * Frequency. The trim's flapping frequency is not chosen: the throttle settles where
+      the stroke's thrust matches the drag. More sail twist keeps the outer wing attached
+      over more of the stroke (more thrust per stroke at high frequency, so the orbit
+      reaches higher frequencies before the thrust runs out) while reducing the
+      angle-of-attack swing; the heave amplitude grows with the twist over 0.6-0.8 rad
+      (42.5 -> 48 m/s^2 at the chosen station), which makes it the variable solved for.
+      Bounds 0.3-0.8 rad at the tip (up to 46 deg: the outboard sail is held by the
+      leading-edge spar and one diagonal spar only).
+    * Pitch. The oscillating vertical force (wing inertia and lift) acts near the wing
+      hinge; its moment about the CoM drives the pitch oscillation. The wing station
+      ``WING_HINGE_X`` moves the wings aft along the keel relative to the fuselage items
+      (motor, battery, servos, tail: a nose-heavy layout, as flapping-wing models are
+      built), so the CoM lies ahead of the wings' force centre and the tail trims with a
+      downforce (elevator trailing edge up). Scanned at 8 m/s (tip twist 0.7 rad): station
+      -0.07 / -0.075 / -0.08 / -0.085 m gives 4.56 / 4.71 / 5.22 / 5.37 rad/s; at -0.09 m
+      no level trim exists (the thrust runs out). -0.08 m keeps a margin: the default
+      trims from 7.75 to 10 m/s.
+    * IMU. Aft of the reference point the lever-arm term adds to the heave; it also moves
+      the avionics' 45 g aft, which moves the CoM toward the wings and lowers the pitch
+      rate (0.3 rad/s per 0.02 m). -0.08 m (under the wing's trailing half, inside the
+      fuselage) balances the two.
+    * Sail drag (C_D0) stays 0.03 [est]: more drag raises the trim frequency but, with
+      the twist above, moves both figures away from the targets.
+    * The flapping drive's gain and ceiling (file, [est]) are 7 Hz per unit throttle so
+      that the 5.5 Hz trim keeps throttle margin for control.
+    Result (8 m/s level trim): 5.54 Hz, throttle 0.79, elevator -0.35 rad; pitch rate
+    5.31 rad/s (book 5.62, -5.6 %), heave 46.08 m/s^2 (book 46.1); CoM excursion 0.0300
+    m, inertia change 53.6 %. The orbit is mildly unstable (Floquet multipliers 1.09 and
+    -1.03 per stroke; the old default's orbit was stable, |mu| 0.93): every station that
+    raises the pitch rate this far destabilises it, -0.08 m least of those scanned.
 
 Usage::
 
     .venv/bin/python scripts/calibrate_default_vehicle.py           # rewrite the file
     .venv/bin/python scripts/calibrate_default_vehicle.py --check   # verify, no write
 
-Later issues add flight-dynamic targets (pitch-rate and heave-acceleration amplitudes):
-add a function to ``TARGETS`` and a design variable to ``DESIGN_VARIABLES``.
+``--check`` re-runs the mass stage with the file's flight-stage values (the file must be
+its fixed point), trims the file's vehicle and requires the flight figures to equal
+``ACHIEVED_*`` within 3 %; both modes report the four figures against the book's.
 """
 
 from __future__ import annotations
