@@ -53,19 +53,24 @@ def run() -> dict:
     for kind, target in (("periodic", "ratio <= 1.5"), ("periodic_lqg", "report")):
         fb = designs[kind].feedback
         simulate_closed_loop(model, fb, T, trim=tr)  # warm
-        # back to back, best of 5 each, on the same grid (shared machine: ratios only)
-        t_cl, _ = _best(lambda fb=fb: simulate_closed_loop(model, fb, duration + 1e-9,
-                                                           trim=tr), repeat=5)
-        t_ol, _ = _best(open_loop, repeat=5)
+        # interleaved (closed, open) pairs, best of 15 each and the median of the pair
+        # ratios, on the same grid (shared machine: ratios only)
+        t_cls, t_ols = [], []
+        for _ in range(15):
+            t_cls.append(_best(lambda fb=fb: simulate_closed_loop(model, fb, duration + 1e-9,
+                                                                  trim=tr), repeat=1)[0])
+            t_ols.append(_best(open_loop, repeat=1)[0])
+        t_cl, t_ol = min(t_cls), min(t_ols)
+        median_ratio = float(np.median(np.array(t_cls) / np.array(t_ols)))
         what = "state feedback" if kind == "periodic" else "output feedback, avionics + filter"
         results.append({"case": f"closed loop {duration:.3f} s flight ({kind}, {what}, "
                                 f"{20 / T:.0f} Hz)", "value": t_cl, "unit": "s",
                         "peer": "orn.simulate open loop, same grid", "ratio": t_cl / t_ol,
-                        "target": target})
+                        "median_pair_ratio": median_ratio, "target": target})
     return {"name": "control", "results": results,
-            "notes": "default vehicle, level trim, 100 RK4 steps per stroke; closed loop and "
-                     "open loop best of 5 back to back (designs: best of 2) on a shared "
-                     "2-core machine"}
+            "notes": "default vehicle, level trim, 100 RK4 steps per stroke; closed and open "
+                     "loop in 15 interleaved pairs, ratio of the bests and median of the "
+                     "pair ratios (designs: best of 2) on a shared 2-core machine"}
 
 
 if __name__ == "__main__":

@@ -920,14 +920,18 @@ def _orbit_outputs(model: FlightModel, orbit: np.ndarray, u_trim: np.ndarray,
     """Noise-free avionics channels along the orbit table (rows of ``orbit``), still air.
 
     The reference is the still-air orbit: the wind of the flight is a disturbance."""
-    Pc = model.params
-    out = np.empty((orbit.shape[0], 9))
-    u = np.array(u_trim, dtype=float)       # writable copies: one compiled signature
     geom = [np.array(a) for a in (av.imu_location, av.gyro_dcm, av.accel_dcm, av.mag_dcm,
-                                  av.field_ned)]
-    for i, xi in enumerate(orbit):
-        x = np.array(xi, dtype=float)
-        _measure_k(x, flight_rhs_k(0.0, x, u, Pc), *geom, out[i])
+                                  av.field_ned)]   # writable copies: one compiled signature
+    return _orbit_outputs_k(np.array(orbit, dtype=float), np.array(u_trim, dtype=float),
+                            model.params, *geom)
+
+
+@njit(cache=True)
+def _orbit_outputs_k(orbit, u, P, r, Rg, Ra, Rm, B):
+    out = np.empty((orbit.shape[0], 9))
+    for i in range(orbit.shape[0]):
+        x = orbit[i].copy()
+        _measure_k(x, flight_rhs_k(0.0, x, u, P), r, Rg, Ra, Rm, B, out[i])
     return out
 
 
