@@ -101,7 +101,9 @@ def test_lever_arm_correction_recovers_reference_point_specific_force(flight):
     err = corrected - f_ref
     lever_effect = f_imu - f_ref
     assert np.max(np.abs(lever_effect)) > 1.0  # the correction matters (rad/s^2 * 3 cm)
-    assert np.max(np.abs(err)) < 1e-3 * np.max(np.abs(lever_effect)) + 2e-3
+    # (the 1 kHz central difference truncates by (omega h)^2 / 12 on each harmonic: 2.5e-3
+    # on the 5th of the 5.5 Hz flapping line)
+    assert np.max(np.abs(err)) < 3e-3 * np.max(np.abs(lever_effect)) + 2e-3
 
 
 def test_strapdown_closed_forms():
@@ -254,8 +256,23 @@ def test_noise_figures_estimated_from_the_data(flight):
     res = reconstruct_flight_path(t, gyro, acc, position=pos, attitude=att,
                                   lever_arm=imu.location, estimate=("gyro_bias", "acc_bias",
                                                                     "delay"))
-    np.testing.assert_allclose(res.gyro_noise, imu.gyro.noise, rtol=0.15)
-    np.testing.assert_allclose(res.acc_noise, imu.accel.noise, rtol=0.15)
+    # the estimator holds where the signal's own fourth difference is small next to the
+    # noise (its documented validity); the calibrated default's 5.5 Hz pitch-rate and
+    # heave oscillations (and their harmonics) violate it on gyro y and accelerometer x, z,
+    # where the estimate may only come out larger than the noise. Which axes are which is
+    # read from the noise-free sensor outputs.
+    quiet = dataclasses.replace(
+        spec, gyro=dataclasses.replace(spec.gyro, noise=0.0, bias=np.zeros(3)),
+        accel=dataclasses.replace(spec.accel, noise=0.0, bias=np.zeros(3), bias_std=0.0))
+    _t0, g0, a0 = _imu(log, quiet, seed=12)
+    for est, clean, sigma in ((res.gyro_noise, g0, imu.gyro.noise),
+                              (res.acc_noise, a0, imu.accel.noise)):
+        d4 = np.diff(clean, n=4, axis=0)
+        signal = 1.4826 * np.median(np.abs(d4 - np.median(d4, axis=0)), axis=0) / np.sqrt(70)
+        small = signal < 0.1 * sigma
+        assert small.any()
+        np.testing.assert_allclose(est[small], sigma, rtol=0.15)
+        assert np.all(est[~small] > 0.85 * sigma)
     i = [res.names.index(f"gyro_bias_{c}") for c in "xyz"]
     assert np.all(res.std_error[i] > res.std_error_crb[i])
     assert np.all(res.std_error_coloured[i] < res.std_error[i])
