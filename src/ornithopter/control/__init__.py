@@ -1,7 +1,8 @@
 """Feedback control on linear models: LQR on the averaged (LTI) model, stroke-synchronous
-periodic LQR on the lifted LTP model, discrete controllers at an avionics rate with a
-zero-order hold and a computation delay, closed-loop Floquet multipliers, loop margins and
-LQ costs (SPEC §7, issue 6 item 7).
+periodic LQR on the lifted LTP model, the periodic Kalman filter and periodic LQG (output
+feedback), discrete controllers at an avionics rate with a zero-order hold and a
+computation delay, closed-loop Floquet multipliers, loop margins, LQ costs, and the check
+of the averaged model against Floquet analysis (SPEC §7, issue 6 item 7).
 
 Names are imported lazily.
 """
@@ -22,6 +23,15 @@ _EXPORTS: dict[str, str] = {
     "periodic_lq_cost": "ornithopter.control.periodic",
     "DiscreteController": "ornithopter.control.sampled",
     "discrete_controller": "ornithopter.control.sampled",
+    "PeriodicKalman": "ornithopter.control.estimation",
+    "periodic_kalman": "ornithopter.control.estimation",
+    "kalman_riccati_residual": "ornithopter.control.estimation",
+    "measured_plant": "ornithopter.control.estimation",
+    "PeriodicLQG": "ornithopter.control.estimation",
+    "periodic_lqg": "ornithopter.control.estimation",
+    "lqg_closed_loop": "ornithopter.control.estimation",
+    "AveragingCheck": "ornithopter.control.averaging",
+    "averaging_check": "ornithopter.control.averaging",
     "FilteredLoop": "ornithopter.control.filtered",
     "stroke_filtered_loop": "ornithopter.control.filtered",
     "LoopMargins": "ornithopter.control.analysis",
