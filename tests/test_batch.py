@@ -423,15 +423,18 @@ def test_identify_bad_input(tmp_path):
 # ---------------------------------------------------------------------- stability sweep
 def test_sweep_item_trims_at_the_frequency_and_excludes_neutral_multipliers(tmp_path):
     pytest.importorskip("ornithopter.linear.linearization")
+    import ornithopter as orn
     from ornithopter.batch import sweep_plan
 
-    plan = sweep_plan(airspeeds=[8.0], frequencies=[3.8], com_shifts=[0.0, 0.01],
+    # 0.2 Hz faster than the default's level trim at 8 m/s
+    f = round(orn.trim(orn.FlightModel(), n_steps=64).frequency + 0.2, 3)
+    plan = sweep_plan(airspeeds=[8.0], frequencies=[f], com_shifts=[0.0, -0.01],
                       n_steps=64)
     res = run_batch(plan, out=tmp_path, serial=True)
     assert res.n_failed == 0, res.failed[["error_type", "error_message"]].to_string()
     t = res.table
     # the climb angle was solved so that the orbit flaps at the requested frequency
-    assert np.allclose(t["frequency"], 3.8, atol=1e-4)
+    assert np.allclose(t["frequency"], f, atol=1e-4)
     assert np.all(t["climb"] > 0.0)  # faster flapping than level flight at 8 m/s: a climb
     assert np.all(t["trim_residual"] < 1e-6)
     for _, row in t.iterrows():
@@ -445,7 +448,7 @@ def test_sweep_item_trims_at_the_frequency_and_excludes_neutral_multipliers(tmp_
         assert np.any(np.isclose(mu, sr, rtol=0, atol=1e-12)) and sr <= mu[0]
         assert np.sum(mu > sr + 1e-12) <= row["n_neutral"]
         assert row["stable"] == (row["spectral_radius"] < 1.0)
-    # moving the CoM forward changes the dynamics (a different orbit and multipliers)
+    # moving the CoM aft changes the dynamics (a different orbit and multipliers)
     assert t["spectral_radius"].iloc[0] != t["spectral_radius"].iloc[1]
 
 
