@@ -77,13 +77,14 @@ __all__ = [
     "trim_map",
 ]
 
-#: Default trim airspeed [m/s] of :func:`trim`. The default vehicle trims in level flight
-#: from about 7 to 10 m/s (below 7 m/s the averaged guess has no solution inside the control
-#: ranges; above 10 m/s the throttle runs out), near the book's regime of a few m/s
-#: (SPEC §2); 8 m/s is in the middle of that range. The hand-tuned constant controls of the
-#: flight-model tests (throttle 0.8, elevator -0.25) settle near 10 m/s on a second,
-#: higher-alpha branch of solutions; the trims here follow the branch the averaged guess
-#: reaches (alpha about -0.06 rad at 8 m/s). See :func:`trim_map`.
+#: Default trim airspeed [m/s] of :func:`trim`. The calibrated default vehicle
+#: (scripts/calibrate_default_vehicle.py, whose flight stage measures the book's pitch-rate
+#: and heave-acceleration oscillations in this trim) trims in level flight from about 7.75
+#: to 10 m/s (below 7.75 m/s the continuation finds no level orbit, a turning point of
+#: the trim branch; above 10 m/s the throttle runs out), near the book's regime of a few
+#: m/s (SPEC §2). At 8 m/s it flaps at 5.5 Hz with mean alpha about 0.006 rad: the wing
+#: sections (0.1 rad incidence) lift, and the tail pushes down (elevator trailing edge
+#: up) because the CoM lies ahead of the wings' force centre. See :func:`trim_map`.
 DEFAULT_AIRSPEED = 8.0
 
 #: Default RK4 steps per stroke (dt = T / n_steps).
@@ -802,8 +803,9 @@ def _ideal_imu(model: FlightModel, log: FlightLog) -> dict[str, np.ndarray]:
     wd = np.stack([log[k] for k in ("pdot", "qdot", "rdot")], axis=1)
     acc = nud + np.cross(w, nu)
     fs = specific_force(acc, w, wd, q, imu.location)
-    Rg = _rotvec_dcm(np.asarray(imu.gyro.misalignment, float)).T
-    Ra = _rotvec_dcm(np.asarray(imu.accel.misalignment, float)).T
+    # y = C_mis x, the convention of ornithopter.sensors.apply_channel
+    Rg = _rotvec_dcm(np.asarray(imu.gyro.misalignment, float))
+    Ra = _rotvec_dcm(np.asarray(imu.accel.misalignment, float))
     g = w @ Rg.T
     a = fs @ Ra.T
     return {"gyro_x": g[:, 0], "gyro_y": g[:, 1], "gyro_z": g[:, 2],
