@@ -187,3 +187,47 @@ def test_bad_arguments(frozen):
         linearize(model, tr, n_t=3)
     with pytest.raises(TypeError):
         linearize(model, tr, nt=64)
+
+
+def test_imu_misalignment_follows_the_sensor_model():
+    """The ideal IMU of the trim log and the LTP output map rotate the gyro and
+    accelerometer triads exactly as :func:`ornithopter.sensors.apply_channel` does
+    (y = C_mis x); a transposed rotation would differ by twice the misalignment."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from ornithopter.linear.linearization import _imu, _outputs
+    from ornithopter.sensors import ChannelSpec, ImuSpec, apply_channel
+
+    model = orn.FlightModel(density=1.2)
+    imu = next(s for s in model.sensors if isinstance(s, ImuSpec))
+    mis_g, mis_a = np.array([0.03, -0.05, 0.08]), np.array([-0.06, 0.02, 0.04])
+    imu2 = dataclasses.replace(imu, gyro=dataclasses.replace(imu.gyro, misalignment=mis_g),
+                               accel=dataclasses.replace(imu.accel, misalignment=mis_a))
+    fake = SimpleNamespace(sensors=(imu2,))
+    dt = 1e-3
+    log = orn.simulate(model, 0.05, dt=dt, sensors=False)
+    ideal = _ideal_imu(fake, log)
+    ref = _ideal_imu(SimpleNamespace(sensors=(imu,)), log)   # aligned triads
+    rng = np.random.default_rng(0)
+    t = np.asarray(log.t)
+    for name, mis in (("gyro", mis_g), ("acc", mis_a)):
+        x = np.column_stack([ref[f"{name}_{a}"] for a in "xyz"])
+        spec = ChannelSpec(rate=1.0 / dt, range=1e9, bits=0, misalignment=mis)
+        _, y = apply_channel(t, x, spec, rng=rng)
+        got = np.column_stack([ideal[f"{name}_{a}"] for a in "xyz"])
+        np.testing.assert_allclose(got, y, rtol=1e-9, atol=1e-9 * np.abs(y).max())
+        assert np.abs(got - x).max() > 1e-3 * np.abs(x).max()   # the rotation acts
+    # the LTP output map uses the same rotation
+    from ornithopter.sim.flight import flight_rhs_k
+    n = 50
+    u0 = np.array([0.8, -0.25, 0.0])[: model.n_u]
+    X = _flow(SimpleNamespace(params=model.params),
+              SimpleNamespace(n_steps=n, period=n * dt, u=u0), model.initial_state(), n)
+    Xd = np.array([flight_rhs_k(0.0, x, u0, model.params) for x in X])
+    Y0, Y1 = _outputs(X, Xd, _imu(model)), _outputs(X, Xd, _imu(fake))
+    tt = dt * np.arange(n + 1)
+    for sl, mis in ((slice(0, 3), mis_g), (slice(3, 6), mis_a)):
+        spec = ChannelSpec(rate=1.0 / dt, range=1e9, bits=0, misalignment=mis)
+        _, y = apply_channel(tt, Y0[:, sl], spec, rng=rng)
+        np.testing.assert_allclose(Y1[:, sl], y, rtol=1e-9, atol=1e-9 * np.abs(y).max())

@@ -120,8 +120,9 @@ def _imu(model: FlightModel):
     imu = next((s for s in model.sensors if isinstance(s, ImuSpec)), None)
     if imu is None:
         return np.zeros(3), np.eye(3), np.eye(3)
-    Rg = _rotvec_dcm(np.asarray(imu.gyro.misalignment, float)).T
-    Ra = _rotvec_dcm(np.asarray(imu.accel.misalignment, float)).T
+    # y = C_mis x, the convention of ornithopter.sensors.apply_channel
+    Rg = _rotvec_dcm(np.asarray(imu.gyro.misalignment, float))
+    Ra = _rotvec_dcm(np.asarray(imu.accel.misalignment, float))
     return np.asarray(imu.location, float), Rg, Ra
 
 
