@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -209,3 +211,27 @@ def test_bad_arguments(model):
         orn.trim("not a model")
     with pytest.raises(TypeError):
         orn.trim(model, airpseed=8.0)
+
+
+def test_failed_single_shooting_is_retried_by_multiple_shooting(tmp_path):
+    """A vehicle whose single-shooting solve from the averaged start fails (the default
+    with 0.75 rad sail twist: the averaged trim flaps at 4.4 Hz, the orbit at 5.6 Hz) is
+    trimmed by the two-segment fallback, and the result is a single-shooting orbit."""
+    from ornithopter.linear.periodic_trim import _trim
+
+    text = (pathlib.Path(orn.__file__).parent / "vehicle/data/slowhawk2.toml").read_text()
+    text = re.sub(r"^twist_amplitude = [0-9.]+", "twist_amplitude = 0.75", text, flags=re.M)
+    path = tmp_path / "twisted.toml"
+    path.write_text(text)
+    model = orn.FlightModel(orn.load_vehicle(path))
+    opts = dict(airspeed=8.0, climb=0.0, turn_rate=0.0, altitude=10.0, symmetric=None,
+                n_steps=128, tol=1e-9, max_iter=30, fd_step=1e-7)
+    with pytest.raises(TrimError):
+        _trim(model, segments=1, guess=None, **opts)
+    tr = orn.trim(model)
+    assert tr.segments == 1 and tr.residual.norm < 1e-8
+    # an independent flight over one stroke returns to the start
+    log = orn.simulate(model, tr.period, controls=dict(tr.controls), x0=tr.state0,
+                       dt=tr.period / tr.n_steps, sensors=False)
+    for ch in ("u", "w", "q", "theta"):
+        assert log[ch][-1] == pytest.approx(log[ch][0], abs=1e-6)
