@@ -109,9 +109,9 @@ def run() -> dict:
     from ornithopter.sim.flight import flight_rhs_k, rk4_k
 
     model = orn.FlightModel()
-    controls = {"throttle": 0.8, "elevator": -0.25, "rudder": 0.0}
+    controls = {"throttle": 0.8, "elevator": -0.35, "rudder": 0.0}
     u = np.array([controls[k] for k in model.input_names])
-    x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
+    x0 = model.initial_state(airspeed=8.0, pitch=0.1, throttle=0.8, servo_u=[-0.35, 0.0])
     P = model.params
     n = round(DURATION / DT)
     U = np.tile(u, (2 * n + 1, 1))

@@ -11,8 +11,8 @@ import ornithopter as orn
 from ornithopter.data.ensemble import phase_average
 
 model = orn.FlightModel()
-x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
-log = orn.simulate(model, 2.0, controls={"throttle": 0.8, "elevator": -0.25}, x0=x0, seed=1)
+x0 = model.initial_state(airspeed=8.0, pitch=0.1, throttle=0.8, servo_u=[-0.35, 0.0])
+log = orn.simulate(model, 2.0, controls={"throttle": 0.8, "elevator": -0.35}, x0=x0, seed=1)
 
 strokes = orn.data.detect_strokes(log)             # from the wing-angle sensor
 gyro = log["gyro_y"]

@@ -14,9 +14,9 @@ from ornithopter.sim.inputs import design_multisines
 
 model = orn.FlightModel()
 design = design_multisines(1, 3.0, f_min=0.3, f_max=3.0, amplitude=0.1, flap_frequency=4.8)
-x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
+x0 = model.initial_state(airspeed=8.0, pitch=0.1, throttle=0.8, servo_u=[-0.35, 0.0])
 log = orn.simulate(model, 3.0, {"throttle": lambda t: design(t)[..., 0]},
-                   controls={"throttle": 0.8, "elevator": -0.25}, x0=x0, seed=3,
+                   controls={"throttle": 0.8, "elevator": -0.35}, x0=x0, seed=3,
                    sensors=False)
 
 rng = np.random.default_rng(3)

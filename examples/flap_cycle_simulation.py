@@ -10,8 +10,8 @@ from matplotlib.figure import Figure
 import ornithopter as orn
 
 model = orn.FlightModel()
-x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
-log = orn.simulate(model, 1.0, controls={"throttle": 0.8, "elevator": -0.25}, x0=x0, seed=0)
+x0 = model.initial_state(airspeed=8.0, pitch=0.1, throttle=0.8, servo_u=[-0.35, 0.0])
+log = orn.simulate(model, 1.0, controls={"throttle": 0.8, "elevator": -0.35}, x0=x0, seed=0)
 print(f"{len(log)} samples; flapping at {np.mean(log['flap_freq']):.2f} Hz; "
       f"pitch rate between {log['q'].min():.2f} and {log['q'].max():.2f} rad/s")
 

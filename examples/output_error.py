@@ -12,13 +12,13 @@ import ornithopter as orn
 from ornithopter.sim.inputs import Input3211
 
 model = orn.FlightModel()
-x0 = model.initial_state(airspeed=5.0, pitch=0.4, throttle=0.8, servo_u=[-0.25, 0.0])
+x0 = model.initial_state(airspeed=8.0, pitch=0.1, throttle=0.8, servo_u=[-0.35, 0.0])
 log = orn.simulate(model, 2.0, {"elevator": Input3211(amplitude=0.05, unit=0.1, start=0.2)},
-                   controls={"throttle": 0.8, "elevator": -0.25}, x0=x0, seed=4,
+                   controls={"throttle": 0.8, "elevator": -0.35}, x0=x0, seed=4,
                    sensors=False)
 rng = np.random.default_rng(4)
-u = log["elevator"] + 0.25
-y = log["tail_pitch"] + 0.25 + 0.002 * rng.standard_normal(len(log))
+u = log["elevator"] + 0.35
+y = log["tail_pitch"] + 0.35 + 0.002 * rng.standard_normal(len(log))
 
 
 def matrices(theta):

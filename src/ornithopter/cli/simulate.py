@@ -9,8 +9,8 @@ import typer
 
 #: Hand-tuned cruise of the embedded default vehicle (constant throttle and tail); the
 #: periodic trim (``ornithopter trim``) gives the exact one.
-DEFAULT_CRUISE = {"throttle": 0.8, "elevator": -0.25, "rudder": 0.0, "airspeed": 5.0,
-                  "pitch": 0.4}
+DEFAULT_CRUISE = {"throttle": 0.8, "elevator": -0.35, "rudder": 0.0, "airspeed": 8.0,
+                  "pitch": 0.1}
 
 _INPUT_KINDS = ("none", "doublet", "3211", "multisine")
 _GUST_KINDS = ("none", "discrete", "dryden")
