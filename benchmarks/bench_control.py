@@ -13,19 +13,14 @@ Run: ``python benchmarks/bench_control.py`` (prints a JSON dict).
 from __future__ import annotations
 
 import json
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def _best(fn, repeat=3):
-    best = np.inf
-    out = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+from common import best_of
 
 
 def run() -> dict:
@@ -40,7 +35,7 @@ def run() -> dict:
     results = []
     designs = {}
     for kind in ("lqr", "periodic", "filtered", "periodic_lqg"):
-        t, designs[kind] = _best(lambda k=kind: design(model, tr, ltp, k), repeat=2)
+        t, designs[kind] = best_of(lambda k=kind: design(model, tr, ltp, k), repeat=2)
         results.append({"case": f"design {kind}", "value": t, "unit": "s", "peer": None,
                         "ratio": None, "target": "< 5 s"})
     T = tr.period
@@ -57,9 +52,9 @@ def run() -> dict:
         # ratios, on the same grid (shared machine: ratios only)
         t_cls, t_ols = [], []
         for _ in range(15):
-            t_cls.append(_best(lambda fb=fb: simulate_closed_loop(model, fb, duration + 1e-9,
+            t_cls.append(best_of(lambda fb=fb: simulate_closed_loop(model, fb, duration + 1e-9,
                                                                   trim=tr), repeat=1)[0])
-            t_ols.append(_best(open_loop, repeat=1)[0])
+            t_ols.append(best_of(open_loop, repeat=1)[0])
         t_cl, t_ol = min(t_cls), min(t_ols)
         median_ratio = float(np.median(np.array(t_cls) / np.array(t_ols)))
         what = "state feedback" if kind == "periodic" else "output feedback, avionics + filter"

@@ -60,7 +60,14 @@ from ornithopter.rotations import (
     quat_normalize,
     quat_to_rotvec,
 )
-from ornithopter.sim.flight import N_BASE, FlightModel, flight_rhs_k, outputs_k, rk4_k
+from ornithopter.sim.flight import (
+    N_BASE,
+    FlightModel,
+    _dcm_nb,
+    flight_rhs_k,
+    outputs_k,
+    rk4_k,
+)
 from ornithopter.sim.simulation import _make_log
 
 __all__ = ["AVIONICS_CHANNELS", "Avionics", "ClosedLoopResult", "OutputFeedback",
@@ -534,15 +541,7 @@ def _measure_k(x, xd, r, Rg, Ra, Rm, B, out):
     q0, q1, q2, q3 = q0 / nq, q1 / nq, q2 / nq, q3 / nq
     # C_nb (DESIGN.md); body-axis vectors are C_nbᵀ v_ned
     C = np.empty((3, 3))
-    C[0, 0] = 1.0 - 2.0 * (q2 * q2 + q3 * q3)
-    C[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
-    C[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
-    C[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
-    C[1, 1] = 1.0 - 2.0 * (q1 * q1 + q3 * q3)
-    C[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
-    C[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
-    C[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
-    C[2, 2] = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
+    _dcm_nb(q0, q1, q2, q3, C)
     nu = x[7:10]
     w = x[10:13]
     wd = xd[10:13]
