@@ -227,11 +227,11 @@ _SLOW_MODULE = textwrap.dedent('''
     from ornithopter.batch import make_plan, run_batch
 
     def slow_item(params, context, seed):
-        time.sleep(0.25)  # a 10 s run: the parent's polling may be starved on a busy machine
+        time.sleep(0.25)  # a 6 s run: the parent's polling may be starved on a busy machine
         return {"value": float(np.random.default_rng(seed).random())}
 
     def plan():
-        return make_plan(slow_item, [{"i": i} for i in range(40)], seed=3)
+        return make_plan(slow_item, [{"i": i} for i in range(24)], seed=3)
 
     def run(out):
         run_batch(plan(), out=out, serial=True)
@@ -255,7 +255,7 @@ def test_interrupt_keeps_finished_items(tmp_path):
     _out, err = proc.communicate(timeout=60)
     assert proc.returncode != 0 and b"KeyboardInterrupt" in err
     parts = list((out / "parts").glob("*.parquet"))
-    assert 3 <= len(parts) < 40
+    assert 3 <= len(parts) < 24
     for p in parts:  # every part that exists is complete
         assert pq.read_table(p).num_rows == 1
     kept = pd.read_parquet(out / "results.parquet")
@@ -269,8 +269,8 @@ def test_interrupt_keeps_finished_items(tmp_path):
         res = run_batch(slowbatch.plan(), out=out, serial=True)
     finally:
         sys.path.remove(str(tmp_path))
-    assert res.n_run == 20 - len(parts) and res.n_skipped == len(parts)
-    assert len(res.table) == 20 and (res.table["status"] == "ok").all()
+    assert res.n_run == 24 - len(parts) and res.n_skipped == len(parts)
+    assert len(res.table) == 24 and (res.table["status"] == "ok").all()
 
 
 # ---------------------------------------------------------------------- Monte Carlo
