@@ -245,7 +245,9 @@ def test_interrupt_keeps_finished_items(tmp_path):
     env = {**os.environ, "PYTHONPATH": path}
     proc = subprocess.Popen([sys.executable, "-c", "import sys, slowbatch; "
                              "slowbatch.run(sys.argv[1])", str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            # a child of a background job inherits SIGINT ignored: restore it
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.time()
     while time.time() - t0 < 60:
         if len(list((out / "parts").glob("*.parquet"))) >= 3:
