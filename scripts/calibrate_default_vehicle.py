@@ -81,10 +81,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 import sys
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -92,6 +90,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
+from ornithopter.data.io._raw import atomic_write_text
 from ornithopter.rotations import quat_from_axis_angle, quat_to_dcm
 from ornithopter.vehicle import Vehicle, vehicle_from_dict
 from ornithopter.vehicle.analysis import (
@@ -759,19 +758,6 @@ def calibrate(text: str, *, flight: bool = True, verbose: bool = False) -> Calib
     return CalibrationResult(design, values, out, veh, variation, com_at_mean_stroke(veh))
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and os.replace."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def report(result: CalibrationResult) -> str:
     v = result.variation
     lines = ["design:"]
@@ -833,7 +819,7 @@ def main(argv: list[str] | None = None) -> int:
         print("file is calibrated")
         return 0
     if result.text != text:
-        write_atomic(args.file, result.text)
+        atomic_write_text(args.file, result.text)
         print(f"rewrote {args.file}")
     else:
         print("file already calibrated")

@@ -2,27 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import typer
 
 _TARGETS = ("actuator", "tail", "wing")
 _BALANCE = ("alpha", "beta", "airspeed", "CX", "CY", "CZ", "Cl", "Cm", "Cn")
-
-
-def _write_text(path: Path, text: str) -> None:
-    """Atomic text write (temporary file in the same folder, then os.replace)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text if text.endswith("\n") else text + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _tunnel_from_log(log, vehicle):
@@ -134,7 +119,9 @@ def register(app: typer.Typer) -> None:
                                                      "Cn").index(name)]
                     figures[f"wing_{name}"] = plot_stepwise_fit(res, z, ident.loads.t,
                                                                 xlabel="t [s]", name=name)
-        _write_text(out / f"{target}.txt", text)
+        from ornithopter.data.io._raw import atomic_write_text
+
+        atomic_write_text(out / f"{target}.txt", text if text.endswith("\n") else text + "\n")
         if plots:
             from ornithopter.report.vehicle_plot import save_figure
 

@@ -23,8 +23,6 @@ strokes from the spectra of the IMU channels) print ``warning: ...`` lines.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -39,18 +37,6 @@ _EPILOG = (
     "ornithopter process flight.parquet --out processed/  "
     "(a foreign log: ornithopter process cf.csv --columns crazyflie.toml --out out/)"
 )
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _csv(header: list[str], rows: np.ndarray) -> str:
@@ -79,6 +65,7 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
     """
     import ornithopter as orn
     from ornithopter.data.ensemble import stroke_products
+    from ornithopter.data.io._raw import atomic_write_text
     from ornithopter.data.spectra import amplitude_spectrum
     from ornithopter.data.strokes import detect_strokes
     from ornithopter.errors import EstimationError, LogError, ModelError
@@ -183,16 +170,16 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
     # write
     out.mkdir(parents=True, exist_ok=True)
     if compat is not None:
-        _atomic_text(out / "compatibility.json", json.dumps(compat, indent=2) + "\n")
+        atomic_write_text(out / "compatibility.json", json.dumps(compat, indent=2) + "\n")
     processed = log.with_channels(new, units=units)
     orn.write_log(processed, out / "processed.parquet")
     rows = np.column_stack([strokes.t_start[:-1], strokes.t_start[1:], strokes.period,
                             strokes.frequency, strokes.valid.astype(float)])
-    _atomic_text(out / "strokes.csv",
+    atomic_write_text(out / "strokes.csv",
                  _csv(["t_start", "t_end", "period", "frequency", "valid"], rows))
     cm = np.column_stack([products.cycle_means[chans[0]].t_mid]
                          + [np.asarray(products.cycle_means[c].value, float) for c in chans])
-    _atomic_text(out / "cycle_means.csv", _csv(["t_mid", *chans], cm))
+    atomic_write_text(out / "cycle_means.csv", _csv(["t_mid", *chans], cm))
     if figures:
         from ornithopter.report.process_plots import (
             plot_attitude_vs_truth,
@@ -223,7 +210,7 @@ def run_process(log_path: Path, out: Path, *, columns: str | None = None,
                                    label=f"{method} ({est.reference} reference)",
                                    path=out / "attitude.png")
         summary["figures"] = sorted(p.name for p in out.glob("*.png"))
-    _atomic_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 

@@ -119,6 +119,24 @@ def atomic_write(path: str | os.PathLike[str], writer: Callable[[Path], None]) -
     return dest
 
 
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """:func:`atomic_write` of a UTF-8 text file.
+
+    Parameters
+    ----------
+    path : path-like
+        Destination.
+    text : str
+        The whole content.
+
+    Returns
+    -------
+    pathlib.Path
+        The destination.
+    """
+    return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+
+
 def existing_source(path: str | os.PathLike[str]) -> str:
     """``str(path)`` of a file that exists (the readers' name for it in messages).
 
