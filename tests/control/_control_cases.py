@@ -30,3 +30,20 @@ def random_plant(seed: int = 9, n: int = 4, m: int = 2, T: float = 0.25) -> LTPM
         T,
         16,
     )
+
+
+def flight_dx0(model, **kw):
+    """Reduced-state deviation of the flight model with the named entries set."""
+    from ornithopter.sim.closed_loop import reduced_names
+
+    names = reduced_names(model)
+    d = np.zeros(len(names))
+    for k, v in kw.items():
+        d[names.index(k)] = v
+    return d
+
+
+def strokes_needed(rho, drop, *, extra=1, lo=8, hi=80):
+    """Flight length [strokes] for the linear envelope 2 ρ^p to fall below ``drop`` (the
+    vehicle, hence its stroke period and ρ per stroke, may be recalibrated)."""
+    return int(min(hi, max(lo, np.ceil(np.log(drop / 2.0) / np.log(rho)) + extra)))

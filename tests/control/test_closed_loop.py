@@ -10,6 +10,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _control_cases import flight_dx0, strokes_needed
 
 import ornithopter as orn
 from ornithopter.aero.wind import discrete_gust
@@ -24,7 +25,6 @@ from ornithopter.errors import ModelError
 from ornithopter.sim.closed_loop import (
     SampledFeedback,
     _retract,
-    reduced_names,
     simulate_closed_loop,
 )
 
@@ -43,25 +43,11 @@ def setup():
     return model, tr, ltp, designs
 
 
-def _strokes(rho, drop, *, extra=1, lo=8, hi=80):
-    """Flight length [strokes] for the linear envelope 2 ρ^p to fall below ``drop`` (the
-    vehicle, hence its stroke period and ρ per stroke, may be recalibrated)."""
-    return int(min(hi, max(lo, np.ceil(np.log(drop / 2.0) / np.log(rho)) + extra)))
-
-
-def _dx0(model, **kw):
-    names = reduced_names(model)
-    d = np.zeros(len(names))
-    for k, v in kw.items():
-        d[names.index(k)] = v
-    return d
-
-
 def test_zero_gain_loop_reproduces_open_loop_simulate(setup):
     model, tr, _, _ = setup
     fb = SampledFeedback(np.zeros((1, 2, 4)), ("att_y", "u", "w", "q"),
                          ("throttle", "elevator"), 20, delay=2 * tr.period / N_STEPS)
-    dx0 = _dx0(model, w=0.5, att_y=0.05)
+    dx0 = flight_dx0(model, w=0.5, att_y=0.05)
     duration = 3 * tr.period
     r = simulate_closed_loop(model, fb, duration, trim=tr, dx0=dx0)
     log = orn.simulate(model, duration, controls=tr.controls, x0=_retract(tr.states[0], dx0),
@@ -80,7 +66,7 @@ def test_zoh_delay_and_saturation_timing(setup):
     G = np.zeros((1, 2, 1))
     G[0, 1, 0] = 0.5
     fb = SampledFeedback(G, ("q",), ("throttle", "elevator"), 10, delay=d * dt)
-    r = simulate_closed_loop(model, fb, 2 * tr.period, trim=tr, dx0=_dx0(model, q=2.0))
+    r = simulate_closed_loop(model, fb, 2 * tr.period, trim=tr, dx0=flight_dx0(model, q=2.0))
     u_bar = np.asarray(tr.u)
     lo, hi = model.actuators.servos[0].position_limits
     raw = u_bar[1] - 0.5 * r.deviation[:, 0]
@@ -111,9 +97,9 @@ def test_nonlinear_decay_bounded_by_linear_multipliers(setup, kind):
     model, tr, _, designs = setup
     d = designs[kind]
     assert d.stable and d.spectral_radius < d.open_loop_radius
-    n = _strokes(d.spectral_radius, 0.05)
+    n = strokes_needed(d.spectral_radius, 0.05)
     r = simulate_closed_loop(model, d.feedback, n * tr.period + 1e-9, trim=tr,
-                             dx0=_dx0(model, w=1.0, att_y=0.1))
+                             dx0=flight_dx0(model, w=1.0, att_y=0.1))
     scale = np.array([BRYSON[s] for s in d.feedback.states])
     e = r.stroke_error(scale)
     assert e.size >= n - 1 and not r.diverged
@@ -129,7 +115,7 @@ def test_designs_beat_open_loop_and_periodic_costs_least(setup):
                                   gains=np.zeros_like(designs["lqr"].feedback.gains),
                                   name="open")
     open_d = dataclasses.replace(designs["lqr"], feedback=open_fb, kind="open")
-    n = _strokes(max(d.spectral_radius for d in ds), 0.05)
+    n = strokes_needed(max(d.spectral_radius for d in ds), 0.05)
     rows, _runs = compare_flight_designs(model, tr, [*ds, open_d], strokes=n)
     by = {r.kind: r for r in rows}
     assert by["lqr"].converged and by["periodic"].converged
@@ -149,7 +135,7 @@ def test_recovers_from_a_gust(setup):
     wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
                          start=T, duration=13 * T, dt=T / N_STEPS)
     d = designs["periodic"]
-    n = 4 + _strokes(d.spectral_radius, 0.02)   # the gust lasts about 4 strokes
+    n = 4 + strokes_needed(d.spectral_radius, 0.02)   # the gust lasts about 4 strokes
     wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
                          start=T, duration=(n + 1) * T, dt=T / N_STEPS)
     r = simulate_closed_loop(model, d.feedback, n * T + 1e-9, trim=tr, wind=wind)

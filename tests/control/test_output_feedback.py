@@ -10,6 +10,7 @@ Everything is derived from the computed trim (the vehicle may be recalibrated).
 
 import numpy as np
 import pytest
+from _control_cases import flight_dx0, strokes_needed
 
 import ornithopter as orn
 from ornithopter.aero.wind import discrete_gust
@@ -37,20 +38,6 @@ def setup():
     ltp = linearize(model, tr)
     lon = design(model, tr, ltp, "periodic_lqg")
     return model, tr, ltp, lon
-
-
-def _dx0(model, **kw):
-    names = reduced_names(model)
-    d = np.zeros(len(names))
-    for k, v in kw.items():
-        d[names.index(k)] = v
-    return d
-
-
-def _strokes(rho, drop, *, extra=1, lo=8, hi=80):
-    """Flight length [strokes] for the linear envelope 2 ρ^p to fall below ``drop`` (the
-    vehicle, hence its stroke period and ρ per stroke, may be recalibrated)."""
-    return int(min(hi, max(lo, np.ceil(np.log(drop / 2.0) / np.log(rho)) + extra)))
 
 
 def _scale(fb):
@@ -103,9 +90,9 @@ def test_noise_free_estimate_converges_to_the_truth_and_loop_returns(setup):
     model, tr, _, lon = setup
     d = lon
     assert d.stable and d.estimator.stable
-    n = _strokes(d.spectral_radius, 0.05)
+    n = strokes_needed(d.spectral_radius, 0.05)
     r = simulate_closed_loop(model, d.feedback, n * tr.period + 1e-9, trim=tr,
-                             dx0=_dx0(model, w=1.0, att_y=0.1), sensor_errors="none")
+                             dx0=flight_dx0(model, w=1.0, att_y=0.1), sensor_errors="none")
     sc = _scale(d.feedback)
     err = np.sqrt(np.mean(((r.estimate - r.deviation) / sc) ** 2, axis=1))
     dev0 = np.sqrt(np.mean((r.deviation[0] / sc) ** 2))
@@ -122,7 +109,7 @@ def test_noise_free_estimate_converges_to_the_truth_and_loop_returns(setup):
 def test_sensor_noise_and_bias_the_loop_rides_out_a_gust(setup):
     model, tr, _, lon = setup
     T = tr.period
-    n = 4 + _strokes(lon.spectral_radius, 0.01)   # the gust lasts about 4 strokes
+    n = 4 + strokes_needed(lon.spectral_radius, 0.01)   # the gust lasts about 4 strokes
     wind = discrete_gust(amplitude=1.5, gradient_distance=2.0, airspeed=tr.mean_airspeed,
                          start=T, duration=(n + 1) * T, dt=T / N_STEPS)
     sc = _scale(lon.feedback)
@@ -167,13 +154,13 @@ def test_lateral_perturbation_returns_to_the_orbit(setup):
     back in the nonlinear loop (heading held too)."""
     model, tr, ltp, _ = setup
     T = tr.period
-    dx0 = _dx0(model, v=1.0, att_x=0.1, r=0.3)
+    dx0 = flight_dx0(model, v=1.0, att_x=0.1, r=0.3)
     for kind in ("periodic", "periodic_lqg"):
         d = design(model, tr, ltp, kind, axes="full")
         assert "rudder" in d.feedback.inputs and "att_z" in d.feedback.states
         assert d.stable and d.spectral_radius < 1.0
         kw = {"sensor_errors": "none"} if kind == "periodic_lqg" else {}
-        n = _strokes(d.spectral_radius, 0.05, extra=2)
+        n = strokes_needed(d.spectral_radius, 0.05, extra=2)
         r = simulate_closed_loop(model, d.feedback, n * T + 1e-9, trim=tr, dx0=dx0, **kw)
         lat = [d.feedback.states.index(s) for s in (*LATERAL_STATES, "att_z")]
         sc = _scale(d.feedback)[lat]
