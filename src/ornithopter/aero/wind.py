@@ -463,6 +463,13 @@ class DrydenGusts:
     rates: np.ndarray
 
 
+def _heading_rotation(heading: float) -> np.ndarray:
+    """Rotation from turbulence axes (u along the flight direction, v right, w down) to NED
+    for a flight direction ``heading`` [rad] from north."""
+    ch, sh = math.cos(heading), math.sin(heading)
+    return np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+
+
 def dryden_rotary_turbulence(
     *,
     airspeed: float,
@@ -539,8 +546,7 @@ def dryden_rotary_turbulence(
             n0 = np.concatenate([n0w, n0])
             z = np.concatenate([zw, z], axis=1)
         rates[:, i] = _propagate(phi, chol, c_stat @ n0, z, c[0].copy())
-    ch, sh = math.cos(heading), math.sin(heading)
-    rot = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+    rot = _heading_rotation(heading)
     out = rates @ rot.T
     out.setflags(write=False)
     return DrydenGusts(WindField(t0, dt, turb @ rot.T), out)
@@ -591,6 +597,5 @@ def dryden_turbulence(
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     n = _grid(duration, dt, t0).size
     turb, _draws = _dryden_series(sig, lng, airspeed, dt, n, rng)
-    ch, sh = math.cos(heading), math.sin(heading)
-    rot = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+    rot = _heading_rotation(heading)
     return WindField(t0, dt, turb @ rot.T)
