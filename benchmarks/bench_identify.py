@@ -29,8 +29,10 @@ the central-JVP sensitivities): it tells which estimator stopped short and by ho
 from __future__ import annotations
 
 import json
+import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -38,6 +40,10 @@ from scipy.optimize import least_squares
 import ornithopter as orn
 from ornithopter.sysid import Manoeuvre, output_error
 from ornithopter.sysid.workflows.flight_oe import FlightOutputErrorModel
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_of
 
 # (the drive's gain / offset are left out: a 1 % frequency error slips the stroke phase by a
 # whole cycle over 20 s, which makes the cost surface of any time-domain fit multimodal)
@@ -47,6 +53,7 @@ PARAMS = ["tail_poly.CX.1", "tail_poly.CX.alpha", "tail_poly.CX.alpha^2", "tail_
 OUTPUTS = ["u", "w", "q", "theta", "tail_pitch"]
 NOISE = np.array([0.05, 0.05, 0.05, 0.005, 0.003])
 ZERO_START = 0.02  # start of the parameters whose file value is 0
+REPEAT = 2  # best of 2 for the timed headline fits (shared, noisy machine)
 
 
 def problem(seed: int = 0):
@@ -93,6 +100,7 @@ def run() -> dict:
     n_steps = man.t.size - 1
     per_run = 4 * n_steps  # RHS evaluations of one plain simulation
     fwd = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="forward")
+    fwd1 = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="forward", threads=1)
     fcen = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="forward-central")
     cen = FlightOutputErrorModel(fm, PARAMS, OUTPUTS, sensitivities="central")
     # load the compiled kernels before timing (their compilation is `make warm`'s job)
@@ -102,13 +110,16 @@ def run() -> dict:
     oes = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for key, m, refine in (("forward", fwd, True), ("forward, refine=False", fwd, False),
+        for key, m, refine in (("forward", fwd, True), ("forward, 1 thread", fwd1, True),
+                               ("forward, refine=False", fwd, False),
                                ("forward-central", fcen, True), ("central", cen, True)):
-            m.counter.reset()
-            t0 = time.perf_counter()
-            oe = output_error(m, man, start, max_iter=20, refine=refine)
-            oes[key] = (oe, time.perf_counter() - t0, m.counter.rhs_evaluations,
-                        m.counter.sensitivity_passes, m.counter.simulations)
+            def fit(m=m, refine=refine):
+                m.counter.reset()
+                return output_error(m, man, start, max_iter=20, refine=refine)
+
+            t_fit, oe = best_of(fit, repeat=REPEAT if key.startswith("forward") else 1)
+            oes[key] = (oe, t_fit, m.counter.rhs_evaluations, m.counter.sensitivity_passes,
+                        m.counter.simulations)
     oe, t_oe, rhs_oe, passes_oe, sims_oe = oes["forward"]
     w = 1.0 / np.sqrt(np.diag(oe.noise_cov))
     count = [0]
@@ -125,9 +136,13 @@ def run() -> dict:
         return -(dy * w[None, :, None]).reshape(-1, dy.shape[2])
 
     tight = {"ftol": 1e-12, "xtol": 1e-12, "gtol": 1e-12}
-    t0 = time.perf_counter()
-    ls = least_squares(resid, start, jac="2-point", x_scale="jac", diff_step=1e-6, **tight)
-    t_ls = time.perf_counter() - t0
+
+    def fit_ls():
+        count[0] = 0
+        return least_squares(resid, start, jac="2-point", x_scale="jac", diff_step=1e-6,
+                             **tight)
+
+    t_ls, ls = best_of(fit_ls, repeat=REPEAT)
     n_ls = count[0]
     count[0] = 0
     t0 = time.perf_counter()
@@ -151,9 +166,13 @@ def run() -> dict:
     sd = oe.std_err
     truth_sigma = float(np.max(np.abs(oe.theta - model.theta0) / sd))
     row = {"peer": None, "ratio": None, "target": "-"}
+    t_oe1 = oes["forward, 1 thread"][1]
     res = [
-        {"case": "output_error (forward sensitivities) wall time", "value": t_oe, "unit": "s",
-         "peer": "scipy least_squares (2-point FD)", "ratio": t_oe / t_ls,
+        {"case": f"output_error (forward sensitivities, {fwd.threads} threads) wall time",
+         "value": t_oe, "unit": "s", "peer": "scipy least_squares (2-point FD)",
+         "ratio": t_oe / t_ls, "target": "ratio <= 1"},
+        {"case": "output_error (forward sensitivities, 1 thread) wall time", "value": t_oe1,
+         "unit": "s", "peer": "scipy least_squares (2-point FD)", "ratio": t_oe1 / t_ls,
          "target": "ratio <= 1"},
         {"case": "output_error (forward) full simulations (plain runs + sensitivity passes)",
          "value": float(oe.n_simulations), "unit": "runs",

@@ -95,6 +95,29 @@ def test_sensitivities_match_central_differences_of_the_simulator(flight, centra
         assert np.max(np.abs(ref)) > 1e-6  # the parameter really moves the flight
 
 
+@pytest.mark.parametrize("central", [False, True])
+def test_threaded_pass_equals_the_single_thread_pass_bit_for_bit(flight, central):
+    fm, x0, n, U = flight
+    slots = _slots(fm)
+    one = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, central=central)
+    for threads in (2, 3, 9):  # 9 > 5 directions: one direction per group
+        par = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, central=central,
+                                  threads=threads)
+        assert par.ok
+        np.testing.assert_array_equal(par.X, one.X)
+        np.testing.assert_array_equal(par.S, one.S)
+        groups = min(threads, len(slots))  # each group repeats the nominal evaluation
+        assert par.n_rhs == one.n_rhs + 4 * n * (groups - 1)
+    # the output sensitivities of a threaded pass (its tables restored, unperturbed)
+    T = np.arange(n + 1) * DT
+    a1, d1, _ = output_sensitivity(one, T, U[::2])
+    a2, d2, _ = output_sensitivity(par, T, U[::2])
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(d1, d2)
+    with pytest.raises(ModelError, match="threads"):
+        forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, threads=0)
+
+
 def test_initial_state_sensitivities_match_central_differences(flight):
     """dx/dx0 including the quaternion normalisation (x0's quaternion deliberately not unit)."""
     fm, x0, n, U = flight
@@ -239,6 +262,9 @@ def test_counter_and_options(flight, record):
         FlightOutputErrorModel(fm, ["tail_poly.Cm.alpha"], ["q"], sensitivities="adjoint")
     with pytest.raises(ModelError, match="sensitivity_step"):
         FlightOutputErrorModel(fm, ["tail_poly.Cm.alpha"], ["q"], sensitivity_step=2.0)
+    with pytest.raises(ModelError, match="threads"):
+        FlightOutputErrorModel(fm, ["tail_poly.Cm.alpha"], ["q"], threads=0)
+    assert m.threads >= 1  # default: the CPUs this process may use
     with pytest.raises(ModelError, match="table"):
         forward_sensitivity(fm.params, record.x0, 0.0, DT, 2, np.zeros((5, 3)),
                             [("wave_a", (0,))])

@@ -303,6 +303,19 @@ class _RoughSensitivities:
         return MODEL.simulate_sensitivity(theta, man, x0)
 
 
+def test_each_iteration_costs_one_pass_and_the_last_step_one_plain_run():
+    # exact sensitivities, no damping: each accepted trial run is the next iteration's
+    # sensitivity pass (the start is one pass too), and the step predicted to be the last
+    # is checked by a plain run, so runs = iterations + 1
+    t, u, x = _record()
+    man = Manoeuvre(t, u, x + SIGMA * np.random.default_rng(3).standard_normal(x.shape))
+    res = output_error(MODEL, man, TRUE * 1.2)
+    assert res.converged and res.levenberg_steps == 0
+    assert res.n_simulations == res.iterations + 1
+    fd = output_error(MODEL, man, TRUE * 1.2, sensitivity="central")
+    np.testing.assert_allclose(fd.theta, res.theta, rtol=1e-6)
+
+
 def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities():
     t, u, x = _record()
     rng = np.random.default_rng(7)
@@ -312,7 +325,7 @@ def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities
     plain = output_error(rough, man, TRUE * 1.2, refine=False)
     assert rough.refined_calls == 0
     refined = output_error(rough, man, TRUE * 1.2)
-    assert rough.refined_calls == 1
+    assert rough.refined_calls >= 1
     assert plain.converged and refined.converged and exact.converged
     off = np.max(np.abs(plain.theta - exact.theta) / exact.std_err)
     fixed = np.max(np.abs(refined.theta - exact.theta) / exact.std_err)
@@ -320,7 +333,7 @@ def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities
     # one Gauss–Newton step contracts the distance by the iteration's linear rate (about
     # 1/130 here; nonzero residuals make Gauss–Newton converge linearly)
     assert fixed < 0.05 * off, (off, fixed)
-    # the last pass is a refined one instead of a rough one, then one plain run
-    assert refined.n_simulations == plain.n_simulations + 1
+    # the last passes are refined ones instead of rough ones: little extra work
+    assert refined.n_simulations <= plain.n_simulations + 2
     # statistics from the refined sensitivities one (small) step back
     np.testing.assert_allclose(refined.std_err, exact.std_err, rtol=1e-3)

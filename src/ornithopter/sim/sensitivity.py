@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
@@ -84,6 +85,8 @@ STEP_ONE_SIDED = 1e-7
 STEP_CENTRAL = 2.0**-17
 
 _OPTS = {"cache": True, "error_model": "numpy", "fastmath": {"contract", "arcp", "nsz"}}
+#: The pass kernel releases the GIL, so that groups of directions run on several threads.
+_OPTS_NOGIL = {**_OPTS, "nogil": True}
 
 
 @njit(**_OPTS)
@@ -99,7 +102,7 @@ def _put(tab, i0, i1, i2, value, r_coef, p_tab, drive, servo):
         servo[i0, i1] = value
 
 
-@njit(**_OPTS)
+@njit(**_OPTS_NOGIL)
 def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, value, h,
                       central):
     """RK4 of the state and its forward sensitivities in one compiled pass.
@@ -406,6 +409,7 @@ def forward_sensitivity(
     rel_step: float | None = None,
     typical: np.ndarray | None = None,
     stride: int = 1,
+    threads: int = 1,
 ) -> SensitivityPass:
     """Integrate the flight model and its forward sensitivities (one compiled pass).
 
@@ -437,6 +441,12 @@ def forward_sensitivity(
         Typical magnitudes of the parameters (default 1), the step's floor.
     stride : int, default 1
         Keep every ``stride``-th step (``n_steps`` must be a multiple).
+    threads : int, default 1
+        Split the directions into this many contiguous groups, each integrated with the
+        state by its own call of the compiled pass (which releases the GIL) on its own
+        thread and its own copies of the parameter arrays. Each group repeats the
+        nominal evaluation (1 RHS per stage per extra group); the results are identical
+        to one thread's, bit for bit (same operations on the same numbers).
 
     Returns
     -------
@@ -489,11 +499,36 @@ def forward_sensitivity(
         value = np.concatenate([value, np.zeros(nx)])
         h = np.concatenate([h, rel_step * np.maximum(np.abs(x), 1.0)])
     x[3:7] /= nq
-    X, S, ok, n_rhs = sensitivity_rk4_k(x, np.ascontiguousarray(S0), float(t0), float(dt),
-                                        n_steps, stride, U, P, tables, tab, idx, value, h,
-                                        bool(central))
-    return SensitivityPass(X, S, bool(ok), int(n_rhs), P, tables, tab, idx, value, h,
-                           bool(central))
+    S0 = np.ascontiguousarray(S0)
+    threads = int(threads)
+    if threads < 1:
+        raise ModelError(f"threads must be a positive integer, got {threads}")
+    groups = [g for g in np.array_split(np.arange(tab.size), min(threads, tab.size)) if g.size]
+    if len(groups) <= 1:
+        X, S, ok, n_rhs = sensitivity_rk4_k(x, S0, float(t0), float(dt), n_steps, stride, U,
+                                            P, tables, tab, idx, value, h, bool(central))
+        return SensitivityPass(X, S, bool(ok), int(n_rhs), P, tables, tab, idx, value, h,
+                               bool(central))
+    jobs = []
+    for g in groups:  # each group its own writable parameter copies and views
+        if g[0] == 0:
+            Pg, tg = P, tables
+        else:
+            tg_v = [_aliased(a) for a in (A.r_coef, A.p_tab, params.drive, params.servo)]
+            tg = tuple(rw for rw, _v in tg_v)
+            vg = [v for _rw, v in tg_v]
+            Pg = P._replace(aero=P.aero._replace(r_coef=vg[0], p_tab=vg[1]), drive=vg[2],
+                            servo=vg[3])
+        jobs.append((x, np.ascontiguousarray(S0[g]), float(t0), float(dt), n_steps, stride,
+                     U, Pg, tg, tab[g], np.ascontiguousarray(idx[g]), value[g], h[g],
+                     bool(central)))
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        outs = list(pool.map(lambda a: sensitivity_rk4_k(*a), jobs))
+    X = outs[0][0]
+    S = np.concatenate([o[1] for o in outs], axis=1)
+    ok = all(bool(o[2]) for o in outs)
+    n_rhs = sum(int(o[3]) for o in outs)
+    return SensitivityPass(X, S, ok, n_rhs, P, tables, tab, idx, value, h, bool(central))
 
 
 def output_sensitivity(sp: SensitivityPass, T: np.ndarray,

@@ -623,6 +623,45 @@ class _Problem:
         return ys, ss
 
 
+def _finite(ys) -> bool:
+    return all(np.all(np.isfinite(y)) for y in ys)
+
+
+def _first_pass(prob, q, use_model):
+    """Outputs and sensitivities at the start (one pass: no separate plain run)."""
+    ys, ss = prob.sensitivities(q, use_model)
+    if not _finite(ys):
+        raise ConvergenceError("the model cannot be simulated at params0 (non-finite outputs)")
+    return ys, ss
+
+
+def _bounded_step(M, g, d, q, lo, hi, lam):
+    """Gauss-Newton step (M + lam diag M) step = g, Jacobi-scaled by d = sqrt(diag M),
+    keeping q + step inside [lo, hi]: a bound that is hit fixes that unknown there (active
+    set, at most n_q passes)."""
+    n_q = q.size
+    free = np.ones(n_q, dtype=bool)
+    target = q.copy()
+    step = np.zeros(n_q)
+    for _ in range(n_q + 1):
+        step = np.zeros(n_q)
+        step[~free] = target[~free] - q[~free]
+        rhs = g[free] - M[np.ix_(free, ~free)] @ step[~free]
+        Ms = M[np.ix_(free, free)] / np.outer(d[free], d[free])
+        Ms = Ms + lam * np.eye(Ms.shape[0])
+        try:
+            step[free] = np.linalg.solve(Ms, rhs / d[free]) / d[free]
+        except np.linalg.LinAlgError as exc:
+            raise IdentificationError("singular information matrix") from exc
+        trial = q + step
+        hit = free & ((trial < lo) | (trial > hi))
+        if not hit.any():
+            break
+        target[hit] = np.clip(trial[hit], lo[hit], hi[hit])
+        free &= ~hit
+    return step
+
+
 def _noise_cov(res, kind):
     v = np.vstack(res)
     r = v.T @ v / v.shape[0]
@@ -702,6 +741,7 @@ def output_error(
     max_lag: int | str | None = "auto",
     raise_on_failure: bool = False,
     refine: bool = True,
+    refine_tol: float = 1e-5,
 ) -> OutputErrorResult:
     """Maximum-likelihood output-error estimate of model parameters from several manoeuvres.
 
@@ -760,12 +800,25 @@ def output_error(
         iteration limit is reached.
     refine : bool, default True
         When the model's sensitivities are used and it offers ``refined_sensitivity``:
-        once the steps are small (``ftol`` / ``xtol``) use the refined sensitivities, and
-        once converged take one more Gauss–Newton step with them (one plain run). Cheap
-        sensitivities move the fixed point of the iteration, g = Sᵀ R⁻¹ ν = 0, by their
-        error; the refined step removes that.
-        The final statistics then use the refined sensitivities at the previous iterate
-        (the step is a tiny fraction of a standard error).
+        once the Gauss–Newton prediction of the relative cost decrease falls below
+        ``refine_tol`` (with quadratic convergence the next step is then the last), the
+        trial run is a refined pass and the steps from there on use refined
+        sensitivities. Cheap sensitivities move the fixed point of the iteration,
+        g = Sᵀ R⁻¹ ν = 0, by their error; the refined step removes that. If the iteration
+        converges before any refined step, one more Gauss–Newton step is taken from a
+        refined pass (plus one plain run).
+    refine_tol : float, default 1e-5
+        See ``refine``.
+
+    Notes
+    -----
+    Runs per iteration, with the model's sensitivities: the trial run of an accepted step
+    *is* the next iteration's sensitivity pass (one pass per iteration), except the step
+    that the Gauss–Newton prediction says is the last (predicted relative cost decrease
+    below ``ftol`` or relative step below ``xtol``) and damped (Levenberg) steps, whose
+    trials are plain runs. When such a last step converges, the final statistics use the
+    sensitivities of the previous iterate, a step of a tiny fraction of a standard error
+    away; when it does not (R still moving), the next iteration runs the pass it needs.
 
     Returns
     -------
@@ -823,26 +876,29 @@ def output_error(
             if x0.size != prob.n_x:
                 raise IdentificationError(f"manoeuvre {i}: x0 must have {prob.n_x} entries")
             q[off : off + prob.n_x] = x0
-    y0 = prob.outputs(q)
-    if y0 is None:
-        raise ConvergenceError("the model cannot be simulated at params0 (non-finite outputs)")
+    ys, ss = _first_pass(prob, q, use_model)
     if estimate_bias:
         for i, m in enumerate(mans):
             off = p + prob.per * i + prob.n_x
-            q[off : off + n_y] = np.mean(m.y - y0[i], axis=0)
+            b = np.mean(m.y - ys[i], axis=0)
+            q[off : off + n_y] = b
+            ys[i] = ys[i] + b
 
     def residuals(qq):
         ys = prob.outputs(qq)
         return None if ys is None else [m.y - y for m, y in zip(mans, ys)]
 
+    can_refine = refine and use_model and hasattr(model, "refined_sensitivity")
+    # ss are the sensitivities at q (ss_at_q) or, after a final plain trial run, at the
+    # previous iterate; step_refined: the last accepted step was computed from refined ones
+    ss_at_q = True
+    ss_refined = False
+    step_refined = False
     costs = []
     converged = False
     lev_steps = 0
     rel_step = np.inf
     it = 0
-    can_refine = refine and use_model and hasattr(model, "refined_sensitivity")
-    have_refined = False
-    ys, ss = prob.sensitivities(q, use_model)
     small_step = False
     r_prev = None
     for it in range(1, max_iter + 1):
@@ -855,6 +911,10 @@ def output_error(
                 it -= 1
                 break
         r_prev = R
+        if not ss_at_q:  # the last trial run was predicted final but R has not settled
+            got = prob.sensitivities(q, use_model, refined=ss_refined) if ss_refined else None
+            ys, ss = got if got is not None else prob.sensitivities(q, use_model)
+            ss_at_q = True
         rinv = np.linalg.inv(R)
         J = _cost(res, rinv)
         costs.append(0.5 * n_tot * np.linalg.slogdet(R)[1])
@@ -866,26 +926,30 @@ def output_error(
         accepted = False
         lam = 0.0
         for _attempt in range(12):
-            free = np.ones(n_q, dtype=bool)
-            target = q.copy()
-            for _ in range(n_q + 1):  # active set: a bound that is hit fixes that unknown
-                step = np.zeros(n_q)
-                step[~free] = target[~free] - q[~free]
-                rhs = g[free] - M[np.ix_(free, ~free)] @ step[~free]
-                Ms = M[np.ix_(free, free)] / np.outer(d[free], d[free])
-                Ms = Ms + lam * np.eye(Ms.shape[0])
-                try:
-                    step[free] = np.linalg.solve(Ms, rhs / d[free]) / d[free]
-                except np.linalg.LinAlgError as exc:
-                    raise IdentificationError("singular information matrix") from exc
-                trial = q + step
-                hit = free & ((trial < lo) | (trial > hi))
-                if not hit.any():
-                    break
-                target[hit] = np.clip(trial[hit], lo[hit], hi[hit])
-                free &= ~hit
+            step = _bounded_step(M, g, d, q, lo, hi, lam)
             trial = np.clip(q + step, lo, hi)
-            r_trial = residuals(trial)
+            scale = np.maximum(np.abs(q), 1e-3 * np.maximum(np.abs(trial), 1.0))
+            # the trial run doubles as the next iteration's sensitivity pass (saving a plain
+            # run per iteration) unless damping is on or the Gauss-Newton prediction says
+            # this step is the last one; refined sensitivities once the predicted relative
+            # cost decrease says the next step will be the last (quadratic convergence)
+            pred = float(g @ step - 0.5 * step @ M @ step) / max(J, 1e-300)
+            last = pred < ftol or float(np.max(np.abs(step) / scale)) < xtol
+            kind = "plain"
+            if use_model and lam == 0.0 and not last:
+                kind = "refined" if can_refine and (ss_refined or pred < refine_tol) else "pass"
+            got = None
+            if kind != "plain":
+                got = prob.sensitivities(trial, use_model, refined=kind == "refined")
+                if got is None:  # the model has no refined sensitivities
+                    can_refine = False
+                    kind = "pass"
+                    got = prob.sensitivities(trial, use_model)
+                if not _finite(got[0]):
+                    got = None
+                r_trial = None if got is None else [m.y - y for m, y in zip(mans, got[0])]
+            else:
+                r_trial = residuals(trial)
             if r_trial is not None:
                 j_trial = _cost(r_trial, rinv)
                 if j_trial <= J:
@@ -902,17 +966,17 @@ def output_error(
             break
         if lam > 0:
             lev_steps += 1
-        scale = np.maximum(np.abs(q), 1e-3 * np.maximum(np.abs(trial), 1.0))
+        step_refined = ss_refined
         rel_step = float(np.max(np.abs(trial - q) / scale))
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
         small_step = rel_cost < ftol or rel_step < xtol
-        # once the steps are small, the refined sensitivities serve the rest (the final
-        # refined step then needs no extra run)
-        got = prob.sensitivities(q, use_model, refined=True) if (
-            small_step and can_refine) else None
-        have_refined = got is not None
-        ys, ss = got if have_refined else prob.sensitivities(q, use_model)
+        ys = [m.y - r for m, r in zip(mans, r_trial)]
+        if kind == "plain":
+            ss_at_q = False
+        else:
+            ss = got[1]
+            ss_refined = kind == "refined"
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
                f"(cost {costs[-1]:.6g}, last relative step {rel_step:.3g})")
@@ -920,8 +984,8 @@ def output_error(
             raise ConvergenceError(msg, residual=costs[-1], iterations=max_iter, last=q.copy())
         warnings.warn(msg, ConvergenceWarning, stacklevel=2)
     refined = None
-    if converged and can_refine:
-        refined = (ys, ss) if have_refined else prob.sensitivities(q, use_model, refined=True)
+    if converged and can_refine and not step_refined:
+        refined = prob.sensitivities(q, use_model, refined=True)
     if refined is not None:
         ys, ss = refined
         res = [m.y - y for m, y in zip(mans, ys)]

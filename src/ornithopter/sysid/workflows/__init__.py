@@ -35,6 +35,7 @@ _EXPORTS: dict[str, str] = {
     "identify_wing": "wing",
     "wing_loads": "wing",
     "FlightOutputErrorModel": "flight_oe",
+    "RunCounter": "flight_oe",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -40,6 +40,7 @@ sampled at the manoeuvre times and interpolated linearly onto the integration gr
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,6 +85,14 @@ _PLATE = {"cn_alpha": PLATE_COLS["cn_alpha"], "cd90": PLATE_COLS["cd90"],
           "cd0": PLATE_COLS["cd0"]}
 _EULER = ("phi", "theta", "psi")
 _AIR = ("airspeed", "alpha", "beta")
+
+
+def _usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
 
 
 @dataclass(frozen=True)
@@ -147,6 +156,10 @@ class FlightOutputErrorModel:
         Relative step of the directional differences, h_j = step * max(|theta_j|, 1)
         (default :data:`ornithopter.sim.sensitivity.STEP_ONE_SIDED` or ``STEP_CENTRAL``;
         the central refinement pass of ``"forward"`` keeps ``STEP_CENTRAL``).
+    threads : int, optional
+        Threads of a sensitivity pass (its directions split into groups, see
+        :func:`~ornithopter.sim.sensitivity.forward_sensitivity`; identical results for
+        any number). Default: the CPUs this process may run on.
 
     Attributes
     ----------
@@ -177,6 +190,7 @@ class FlightOutputErrorModel:
     substeps: int = 1
     sensitivities: str = "forward"
     sensitivity_step: float | None = None
+    threads: int | None = None
     counter: RunCounter = field(default_factory=RunCounter, repr=False, compare=False)
     slots: tuple[_Slot, ...] = field(init=False, repr=False, compare=False)
     theta0: np.ndarray = field(init=False, repr=False, compare=False)
@@ -197,6 +211,10 @@ class FlightOutputErrorModel:
                              f"got {self.sensitivities!r}")
         if self.sensitivity_step is not None and not 0 < self.sensitivity_step < 1:
             raise ModelError(f"sensitivity_step must lie in (0, 1), got {self.sensitivity_step}")
+        if self.threads is None:
+            object.__setattr__(self, "threads", _usable_cpus())
+        elif int(self.threads) != self.threads or self.threads < 1:
+            raise ModelError(f"threads must be a positive integer, got {self.threads!r}")
         known = (*self.model.state_names, *self._joint_channels(), *_EULER, *_AIR, *AUX_NAMES)
         bad = [o for o in self.outputs if o not in known]
         if bad:
@@ -367,7 +385,8 @@ class FlightOutputErrorModel:
         sp = forward_sensitivity(P, x, float(manoeuvre.t[0]), h, n_steps, U,
                                  [(s.table, s.index) for s in self.slots],
                                  initial_state=with_x0, central=central,
-                                 rel_step=step, typical=1.0, stride=self.substeps)
+                                 rel_step=step, typical=1.0, stride=self.substeps,
+                                 threads=int(self.threads))
         self.counter.sensitivity_passes += 1
         self.counter.rhs_evaluations += sp.n_rhs
         N, n_y, n_p, n_x = manoeuvre.t.size, len(self.outputs), self.n_params, self.model.n_x
