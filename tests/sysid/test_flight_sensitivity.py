@@ -95,14 +95,15 @@ def test_sensitivities_match_central_differences_of_the_simulator(flight, centra
         assert np.max(np.abs(ref)) > 1e-6  # the parameter really moves the flight
 
 
-@pytest.mark.parametrize("central", [False, True])
-def test_threaded_pass_equals_the_single_thread_pass_bit_for_bit(flight, central):
+@pytest.mark.parametrize("central, coarse", [(False, False), (True, False), (False, True)])
+def test_threaded_pass_equals_the_single_thread_pass_bit_for_bit(flight, central, coarse):
     fm, x0, n, U = flight
     slots = _slots(fm)
-    one = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, central=central)
+    one = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, central=central,
+                              coarse=coarse)
     for threads in (2, 3, 9):  # 9 > 5 directions: one direction per group
         par = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, central=central,
-                                  threads=threads)
+                                  threads=threads, coarse=coarse)
         assert par.ok
         np.testing.assert_array_equal(par.X, one.X)
         np.testing.assert_array_equal(par.S, one.S)
@@ -116,6 +117,34 @@ def test_threaded_pass_equals_the_single_thread_pass_bit_for_bit(flight, central
     np.testing.assert_array_equal(d1, d2)
     with pytest.raises(ModelError, match="threads"):
         forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, threads=0)
+
+
+def test_coarse_sensitivities_are_second_order_and_the_states_exact(flight):
+    """Heun's step for the sensitivities: the states are RK4's bit for bit, the RHS work
+    is 4 + 2 n_d per step, and the error against the RK4 tangent falls as dt^2."""
+    fm, x0, _, _ = flight
+    slots = _slots(fm)
+    errs = []
+    for dt in (DT, DT / 2):
+        n = round(0.5 / dt)
+        th = np.arange(2 * n + 1) * 0.5 * dt
+        U = np.ascontiguousarray(np.column_stack(
+            [np.full(th.size, 0.8), -0.25 + 0.08 * np.sin(2 * np.pi * 1.3 * th),
+             np.zeros(th.size)]))
+        fine = forward_sensitivity(fm.params, x0, 0.0, dt, n, U, slots, central=True)
+        co = forward_sensitivity(fm.params, x0, 0.0, dt, n, U, slots, coarse=True)
+        assert co.ok
+        np.testing.assert_array_equal(co.X, fine.X)
+        assert co.n_rhs == n * (4 + 2 * len(slots))
+        # (the drive's time constant is inert at constant throttle: its S is exactly 0)
+        moving = [j for j in range(len(slots)) if np.max(np.abs(fine.S[:, j])) > 0]
+        assert len(moving) == len(slots) - 1
+        np.testing.assert_array_equal(co.S[:, [j for j in range(len(slots)) if j not in moving]],
+                                      0.0)
+        errs.append(max(np.max(np.abs(co.S[:, j] - fine.S[:, j])) / np.max(np.abs(fine.S[:, j]))
+                        for j in moving))
+    assert errs[0] < 0.05, errs
+    assert 3.0 < errs[0] / errs[1] < 5.5, errs  # second order: halving dt quarters it
 
 
 def test_initial_state_sensitivities_match_central_differences(flight):

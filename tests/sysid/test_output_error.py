@@ -316,6 +316,39 @@ def test_each_iteration_costs_one_pass_and_the_last_step_one_plain_run():
     np.testing.assert_allclose(fd.theta, res.theta, rtol=1e-6)
 
 
+class _Ladder(_RoughSensitivities):
+    """Rough sensitivities, exact refined ones, and much rougher coarse ones (5 %)."""
+
+    def __init__(self):
+        super().__init__(1e-3)
+        self.coarse_calls = 0
+        self._very = _RoughSensitivities(5e-2)
+
+    def coarse_sensitivity(self, theta, man, x0=None):
+        self.coarse_calls += 1
+        return self._very.simulate_sensitivity(theta, man, x0)
+
+
+def test_coarse_sensitivities_serve_only_far_from_the_minimum():
+    t, u, x = _record()
+    man = Manoeuvre(t, u, x + SIGMA * np.random.default_rng(7).standard_normal(x.shape))
+    exact = output_error(MODEL, man, TRUE * 1.2)
+    lad = _Ladder()
+    res = output_error(lad, man, TRUE * 1.2)
+    assert res.converged and lad.coarse_calls >= 1 and lad.refined_calls >= 1
+    # the estimate and its bounds are those of exact sensitivities (to the contraction of
+    # the refined steps, as in the test below): the coarse ones only steered the first
+    # steps, whose offset of their fixed point would be ~50 times the rough ones'
+    ref = output_error(_RoughSensitivities(1e-3), man, TRUE * 1.2)
+    err = np.max(np.abs(res.theta - exact.theta) / exact.std_err)
+    err_ref = np.max(np.abs(ref.theta - exact.theta) / exact.std_err)
+    assert err < 1e-3 and err < 3 * err_ref, (err, err_ref)
+    np.testing.assert_allclose(res.std_err, exact.std_err, rtol=1e-3)
+    off = _Ladder()
+    output_error(off, man, TRUE * 1.2, coarse_tol=None)
+    assert off.coarse_calls == 0
+
+
 def test_refined_final_step_removes_the_fixed_point_error_of_rough_sensitivities():
     t, u, x = _record()
     rng = np.random.default_rng(7)

@@ -104,7 +104,7 @@ def _put(tab, i0, i1, i2, value, r_coef, p_tab, drive, servo):
 
 @njit(**_OPTS_NOGIL)
 def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, value, h,
-                      central):
+                      central, coarse):
     """RK4 of the state and its forward sensitivities in one compiled pass.
 
     Parameters
@@ -135,6 +135,12 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
         Difference step of each direction [parameter units].
     central : bool
         Central instead of one-sided directional differences.
+    coarse : bool
+        Advance the sensitivities by Heun's second-order step on RK4's first and last
+        stage states, S <- S + dt/2 (d1 + d4), d4 taken along S + dt d1 (directional
+        differences at two stages of four: about half the work; the state is RK4's as
+        always, so the outputs are exact and only the sensitivities are approximate,
+        O(dt^2)).
 
     Returns
     -------
@@ -200,6 +206,8 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
                 c = h2
                 ts = t + h2
                 row = 2 * k + 1
+            # (coarse: no directions at the two middle stages; the last along S + dt d1)
+            skip = coarse and (st == 1 or st == 2)
             if st == 0:
                 for i in range(nx):
                     xt[i] = x[i]
@@ -207,16 +215,18 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
                         Dt[j, i] = s[j, i]
             else:
                 kp = K[st - 1]
-                dp = D[st - 1]
+                dp = D[0] if coarse else D[st - 1]
                 for i in range(nx):
                     xt[i] = x[i] + c * kp[i]
-                    for j in range(nd):
-                        Dt[j, i] = s[j, i] + c * dp[j, i]
+                    if not skip:
+                        for j in range(nd):
+                            Dt[j, i] = s[j, i] + c * dp[j, i]
             kst = K[st]
             dst = D[st]
             # evaluation e = 0: f(xt); then per direction j: f(xt + h Dt_j, theta + h e_j)
             # (and f(xt - h Dt_j, theta - h e_j) when central), all at one call site
-            for e in range(n_ev):
+            ne = 1 if skip else n_ev
+            for e in range(ne):
                 if e == 0:
                     for i in range(nx):
                         xp[i] = xt[i]
@@ -247,7 +257,7 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
                         inv = 0.5 / h[j]
                         for i in range(nx):
                             dst[j, i] = (dst[j, i] - fp[i]) * inv
-            n_rhs += n_ev
+            n_rhs += ne
         d1, d2, d3, d4 = D[0], D[1], D[2], D[3]
         k1, k2, k3, k4 = K[0], K[1], K[2], K[3]
         finite = True
@@ -256,7 +266,10 @@ def sensitivity_rk4_k(x0, S0, t0, dt, n_steps, stride, U, P, tables, tab, idx, v
             if not math.isfinite(x[i]):
                 finite = False
             for j in range(nd):
-                s[j, i] += h6 * (d1[j, i] + 2.0 * d2[j, i] + 2.0 * d3[j, i] + d4[j, i])
+                if coarse:
+                    s[j, i] += h2 * (d1[j, i] + d4[j, i])
+                else:
+                    s[j, i] += h6 * (d1[j, i] + 2.0 * d2[j, i] + 2.0 * d3[j, i] + d4[j, i])
                 if not math.isfinite(s[j, i]):
                     finite = False
         # renormalised quaternion q = q_raw / n and its derivative (I - q q^T) dq_raw / n
@@ -410,6 +423,7 @@ def forward_sensitivity(
     typical: np.ndarray | None = None,
     stride: int = 1,
     threads: int = 1,
+    coarse: bool = False,
 ) -> SensitivityPass:
     """Integrate the flight model and its forward sensitivities (one compiled pass).
 
@@ -447,6 +461,11 @@ def forward_sensitivity(
         thread and its own copies of the parameter arrays. Each group repeats the
         nominal evaluation (1 RHS per stage per extra group); the results are identical
         to one thread's, bit for bit (same operations on the same numbers).
+    coarse : bool, default False
+        Heun's step for the sensitivities (directional differences at two RK4 stages of
+        four, about half the work; sensitivities accurate to O(dt^2) instead of the
+        derivative of the RK4 map; the states are unchanged). For the early iterations
+        of an estimator, far from the minimum.
 
     Returns
     -------
@@ -506,7 +525,8 @@ def forward_sensitivity(
     groups = [g for g in np.array_split(np.arange(tab.size), min(threads, tab.size)) if g.size]
     if len(groups) <= 1:
         X, S, ok, n_rhs = sensitivity_rk4_k(x, S0, float(t0), float(dt), n_steps, stride, U,
-                                            P, tables, tab, idx, value, h, bool(central))
+                                            P, tables, tab, idx, value, h, bool(central),
+                                            bool(coarse))
         return SensitivityPass(X, S, bool(ok), int(n_rhs), P, tables, tab, idx, value, h,
                                bool(central))
     jobs = []
@@ -521,7 +541,7 @@ def forward_sensitivity(
                             servo=vg[3])
         jobs.append((x, np.ascontiguousarray(S0[g]), float(t0), float(dt), n_steps, stride,
                      U, Pg, tg, tab[g], np.ascontiguousarray(idx[g]), value[g], h[g],
-                     bool(central)))
+                     bool(central), bool(coarse)))
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
         outs = list(pool.map(lambda a: sensitivity_rk4_k(*a), jobs))
     X = outs[0][0]

@@ -16,8 +16,11 @@ A *model* is any object with
   with shapes (N, n_y), (N, n_y, n_p), (N, n_y, n_x): forward sensitivities, used instead
   of finite differences (unless the model's ``provides_sensitivity`` is False);
 - optionally ``refined_sensitivity(theta, manoeuvre, x0)``: the same, more accurate and
-  more costly (or None when there is nothing better), used once for a final
-  Gauss–Newton step after convergence (``refine``);
+  more costly (or None when there is nothing better), used for the last Gauss–Newton
+  steps (``refine``);
+- optionally ``coarse_sensitivity(theta, manoeuvre, x0)``: the same with exact outputs
+  but cheaper, less accurate sensitivities (or None), used far from the minimum
+  (``coarse_tol``);
 - ``n_states`` (int) when initial states are estimated.
 
 :class:`LinearStateSpaceModel` adapts continuous-time A(θ), B(θ), C(θ), D(θ) matrices,
@@ -579,17 +582,19 @@ class _Problem:
             out.append(y + b)
         return out
 
-    def sensitivities(self, q, use_model: bool, refined: bool = False):
-        """Outputs and dy/dq (N_i, n_y, n_q) per manoeuvre (None if ``refined`` and the
-        model has no refined sensitivities)."""
+    def sensitivities(self, q, use_model: bool, kind: str = "normal"):
+        """Outputs and dy/dq (N_i, n_y, n_q) per manoeuvre; ``kind`` "coarse" or
+        "refined" asks for the model's cheaper or more accurate ones (None when it has
+        none)."""
         ys, ss = [], []
         for i, man in enumerate(self.mans):
             theta, x0, b = self.split(q, i)
             s = np.zeros((man.y.shape[0], self.n_y, self.n_q))
             off = self.p + self.per * i
             if use_model:
-                if refined:
-                    out = self.model.refined_sensitivity(theta, man, x0)
+                if kind != "normal":
+                    get = getattr(self.model, f"{kind}_sensitivity", None)
+                    out = None if get is None else get(theta, man, x0)
                     if out is None:
                         return None
                     y, dth, dx0 = out
@@ -625,14 +630,6 @@ class _Problem:
 
 def _finite(ys) -> bool:
     return all(np.all(np.isfinite(y)) for y in ys)
-
-
-def _first_pass(prob, q, use_model):
-    """Outputs and sensitivities at the start (one pass: no separate plain run)."""
-    ys, ss = prob.sensitivities(q, use_model)
-    if not _finite(ys):
-        raise ConvergenceError("the model cannot be simulated at params0 (non-finite outputs)")
-    return ys, ss
 
 
 def _bounded_step(M, g, d, q, lo, hi, lam):
@@ -742,6 +739,7 @@ def output_error(
     raise_on_failure: bool = False,
     refine: bool = True,
     refine_tol: float = 1e-5,
+    coarse_tol: float | None = 1e-3,
 ) -> OutputErrorResult:
     """Maximum-likelihood output-error estimate of model parameters from several manoeuvres.
 
@@ -809,6 +807,11 @@ def output_error(
         refined pass (plus one plain run).
     refine_tol : float, default 1e-5
         See ``refine``.
+    coarse_tol : float or None, default 1e-3
+        When the model offers ``coarse_sensitivity`` (cheaper, less accurate): use it at
+        the start and while the predicted relative cost decrease of a step is at least
+        this (far from the minimum, where the Gauss–Newton step is limited by the
+        model's nonlinearity, not by the accuracy of the sensitivities); ``None``: never.
 
     Notes
     -----
@@ -876,7 +879,31 @@ def output_error(
             if x0.size != prob.n_x:
                 raise IdentificationError(f"manoeuvre {i}: x0 must have {prob.n_x} entries")
             q[off : off + prob.n_x] = x0
-    ys, ss = _first_pass(prob, q, use_model)
+    can_refine = refine and use_model and hasattr(model, "refined_sensitivity")
+    can_coarse = coarse_tol is not None and use_model and hasattr(model, "coarse_sensitivity")
+    # the sensitivities climb a ladder as the minimum nears: coarse (while the predicted
+    # relative cost decrease is above coarse_tol), the model's own, refined (below
+    # refine_tol); `level` never goes down
+    ladder = ("coarse", "normal", "refined")
+
+    def sensitivities_at(qq, lvl):
+        """(ys, ss, level used) at qq, falling back down the ladder when the model lacks a
+        kind."""
+        nonlocal can_refine, can_coarse
+        while True:
+            got = prob.sensitivities(qq, use_model, ladder[lvl])
+            if got is not None:
+                return got[0], got[1], lvl
+            if lvl == 2:
+                can_refine = False
+            else:
+                can_coarse = False
+            lvl = 1
+
+    level = 0 if can_coarse else 1
+    ys, ss, level = sensitivities_at(q, level)
+    if not _finite(ys):
+        raise ConvergenceError("the model cannot be simulated at params0 (non-finite outputs)")
     if estimate_bias:
         for i, m in enumerate(mans):
             off = p + prob.per * i + prob.n_x
@@ -888,12 +915,11 @@ def output_error(
         ys = prob.outputs(qq)
         return None if ys is None else [m.y - y for m, y in zip(mans, ys)]
 
-    can_refine = refine and use_model and hasattr(model, "refined_sensitivity")
     # ss are the sensitivities at q (ss_at_q) or, after a final plain trial run, at the
-    # previous iterate; step_refined: the last accepted step was computed from refined ones
+    # previous iterate, of ladder level ss_level; step_level: that of the last accepted step
     ss_at_q = True
-    ss_refined = False
-    step_refined = False
+    ss_level = level
+    step_level = -1
     costs = []
     converged = False
     lev_steps = 0
@@ -912,8 +938,7 @@ def output_error(
                 break
         r_prev = R
         if not ss_at_q:  # the last trial run was predicted final but R has not settled
-            got = prob.sensitivities(q, use_model, refined=ss_refined) if ss_refined else None
-            ys, ss = got if got is not None else prob.sensitivities(q, use_model)
+            ys, ss, ss_level = sensitivities_at(q, max(ss_level, 1))
             ss_at_q = True
         rinv = np.linalg.inv(R)
         J = _cost(res, rinv)
@@ -931,23 +956,17 @@ def output_error(
             scale = np.maximum(np.abs(q), 1e-3 * np.maximum(np.abs(trial), 1.0))
             # the trial run doubles as the next iteration's sensitivity pass (saving a plain
             # run per iteration) unless damping is on or the Gauss-Newton prediction says
-            # this step is the last one; refined sensitivities once the predicted relative
-            # cost decrease says the next step will be the last (quadratic convergence)
+            # this step is the last one (with sensitivities no coarser than the model's own)
             pred = float(g @ step - 0.5 * step @ M @ step) / max(J, 1e-300)
-            last = pred < ftol or float(np.max(np.abs(step) / scale)) < xtol
-            kind = "plain"
-            if use_model and lam == 0.0 and not last:
-                kind = "refined" if can_refine and (ss_refined or pred < refine_tol) else "pass"
+            last = ss_level >= 1 and (pred < ftol or float(np.max(np.abs(step) / scale)) < xtol)
             got = None
-            if kind != "plain":
-                got = prob.sensitivities(trial, use_model, refined=kind == "refined")
-                if got is None:  # the model has no refined sensitivities
-                    can_refine = False
-                    kind = "pass"
-                    got = prob.sensitivities(trial, use_model)
-                if not _finite(got[0]):
-                    got = None
-                r_trial = None if got is None else [m.y - y for m, y in zip(mans, got[0])]
+            if use_model and lam == 0.0 and not last:
+                want = 2 if can_refine and pred < refine_tol else (
+                    0 if can_coarse and pred >= coarse_tol else 1)
+                lvl = max(level, want)
+                yt, st, lvl = sensitivities_at(trial, lvl)
+                got = (yt, st, lvl) if _finite(yt) else None
+                r_trial = None if got is None else [m.y - y for m, y in zip(mans, yt)]
             else:
                 r_trial = residuals(trial)
             if r_trial is not None:
@@ -966,17 +985,20 @@ def output_error(
             break
         if lam > 0:
             lev_steps += 1
-        step_refined = ss_refined
+        step_level = ss_level
         rel_step = float(np.max(np.abs(trial - q) / scale))
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
-        small_step = rel_cost < ftol or rel_step < xtol
+        # a small step from coarse sensitivities proves nothing: climb and go on
+        small_step = (rel_cost < ftol or rel_step < xtol) and step_level >= 1
+        if (rel_cost < ftol or rel_step < xtol) and step_level == 0:
+            level = 1
         ys = [m.y - r for m, r in zip(mans, r_trial)]
-        if kind == "plain":
+        if got is None:
             ss_at_q = False
         else:
             ss = got[1]
-            ss_refined = kind == "refined"
+            ss_level = level = got[2]
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
                f"(cost {costs[-1]:.6g}, last relative step {rel_step:.3g})")
@@ -984,8 +1006,8 @@ def output_error(
             raise ConvergenceError(msg, residual=costs[-1], iterations=max_iter, last=q.copy())
         warnings.warn(msg, ConvergenceWarning, stacklevel=2)
     refined = None
-    if converged and can_refine and not step_refined:
-        refined = prob.sensitivities(q, use_model, refined=True)
+    if converged and can_refine and step_level < 2:
+        refined = prob.sensitivities(q, use_model, "refined")
     if refined is not None:
         ys, ss = refined
         res = [m.y - y for m, y in zip(mans, ys)]

@@ -375,7 +375,17 @@ class FlightOutputErrorModel:
             return None
         return self._sensitivity_pass(theta, manoeuvre, x0, True)
 
-    def _sensitivity_pass(self, theta, manoeuvre, x0, central: bool):
+    def coarse_sensitivity(self, theta: np.ndarray, manoeuvre: Manoeuvre,
+                           x0: np.ndarray | None = None):
+        """With ``sensitivities="forward"``: the pass with Heun's step for the
+        sensitivities (about half the RHS work, sensitivities to O(dt^2), exact outputs),
+        which :func:`~ornithopter.sysid.output_error` uses far from the minimum; otherwise
+        None."""
+        if self.sensitivities != "forward":
+            return None
+        return self._sensitivity_pass(theta, manoeuvre, x0, False, coarse=True)
+
+    def _sensitivity_pass(self, theta, manoeuvre, x0, central: bool, coarse: bool = False):
         P = self.params_for(theta)
         with_x0 = x0 is not None
         x = self._start(manoeuvre, x0)
@@ -386,7 +396,7 @@ class FlightOutputErrorModel:
                                  [(s.table, s.index) for s in self.slots],
                                  initial_state=with_x0, central=central,
                                  rel_step=step, typical=1.0, stride=self.substeps,
-                                 threads=int(self.threads))
+                                 threads=int(self.threads), coarse=coarse)
         self.counter.sensitivity_passes += 1
         self.counter.rhs_evaluations += sp.n_rhs
         N, n_y, n_p, n_x = manoeuvre.t.size, len(self.outputs), self.n_params, self.model.n_x
