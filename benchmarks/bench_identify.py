@@ -8,11 +8,16 @@ the compiled flight model at the file's values with seeded white noise on u, w, 
 and tail_pitch. Every estimator starts from the same perturbed values:
 
 - ``orn.sysid.output_error`` (Gauss–Newton, noise covariance re-estimated) with the flight
-  model's forward sensitivity equations (:mod:`ornithopter.sim.sensitivity`, one-sided
-  directional differences: one augmented pass of 1 + n_p RHS evaluations per stage per
-  iteration, then one refined step with the central-JVP pass), and for reference without
-  that refinement, with central-JVP sensitivities throughout and with the estimator's
-  central differences of whole simulations (2 n_p + 1 runs per iteration);
+  model's forward sensitivity equations (:mod:`ornithopter.sim.sensitivity`): each
+  accepted trial run is the next iteration's sensitivity pass, climbing a ladder as the
+  minimum nears -- coarse passes (Heun's step for the sensitivities, 1 + n_p/2 RHS
+  evaluations per stage) while the predicted relative cost decrease is >= 1e-3, then
+  one-sided RK4-tangent passes (1 + n_p), then the central-JVP pass (1 + 2 n_p) below
+  1e-5 -- and a plain run for the step predicted to be the last. Timed on all the CPUs
+  the process may use (the pass splits its directions over threads, bit-identical
+  results) and on one thread; for reference also without the refinement, with
+  central-JVP sensitivities throughout and with the estimator's central differences of
+  whole simulations (2 n_p + 1 runs per iteration);
 - ``scipy.optimize.least_squares`` (trust region, 2-point and 3-point finite-difference
   Jacobians, tight tolerances) on the same residuals weighted by the output-error
   estimate's final R^-1/2 -- the problem output error solves at its fixed point -- and,
@@ -180,9 +185,14 @@ def run() -> dict:
          "target": "ratio < 1"},
         {**row, "case": "output_error (forward) sensitivity passes", "value": float(passes_oe),
          "unit": "passes"},
-        {"case": "output_error (forward) RHS evaluations / plain run", "value": rhs_oe / per_run,
+        {"case": f"output_error (forward, {fwd.threads} threads) RHS evaluations / plain run "
+         "(each thread repeats the nominal evaluation)", "value": rhs_oe / per_run,
          "unit": "runs", "peer": "scipy least_squares (2-point FD)",
-         "ratio": rhs_oe / per_run / n_ls, "target": "ratio < 1"},
+         "ratio": rhs_oe / per_run / n_ls, "target": "-"},
+        {"case": "output_error (forward, 1 thread) RHS evaluations / plain run",
+         "value": oes["forward, 1 thread"][2] / per_run, "unit": "runs",
+         "peer": "scipy least_squares (2-point FD)",
+         "ratio": oes["forward, 1 thread"][2] / per_run / n_ls, "target": "ratio < 1"},
         {**row, "case": "least_squares (2-point) wall time", "value": t_ls, "unit": "s"},
         {**row, "case": "least_squares (2-point) full simulations", "value": float(n_ls),
          "unit": "runs"},
