@@ -204,8 +204,9 @@ def test_coloured_middle_equals_direct_double_sum():
                     continue
                 c = v[: n - k].T @ v[k:] / n if k >= 0 else (v[: n + k].T @ v[-k:] / n).T
                 mid += g[i].T @ c @ g[j]  # Klein & Morelli eq. 6.51 middle term
-        np.testing.assert_allclose(_coloured_middle_oe(s, v, rinv, lag), 0.5 * (mid + mid.T),
-                                   rtol=1e-10, atol=1e-10)
+        for method in ("auto", "lags", "fft"):
+            np.testing.assert_allclose(_coloured_middle_oe(s, v, rinv, lag, method),
+                                       0.5 * (mid + mid.T), rtol=1e-10, atol=1e-10)
 
 
 def test_levenberg_fallback_from_an_unstable_start():

@@ -14,7 +14,9 @@ A *model* is any object with
   signature;
 - optionally ``simulate_sensitivity(theta, manoeuvre, x0) -> (y, dy_dtheta, dy_dx0)``
   with shapes (N, n_y), (N, n_y, n_p), (N, n_y, n_x): forward sensitivities, used instead
-  of finite differences (unless the model's ``provides_sensitivity`` is False);
+  of finite differences (unless the model's ``provides_sensitivity`` is False); ``x0`` is
+  passed (not None) exactly when initial states are estimated, and only then is dy_dx0
+  used;
 - optionally ``refined_sensitivity(theta, manoeuvre, x0)``: the same, more accurate and
   more costly (or None when there is nothing better), used for the last Gauss–Newton
   steps (``refine``);
@@ -187,6 +189,39 @@ def _dlsim(F, H, u, x0):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _dlsim_sens(Phi, Gam, dPhi, dGam, u, x0):  # pragma: no cover - compiled
+    """x_{k+1} = Φ x_k + Γ u_k and its parameter sensitivities
+    s_{j,k+1} = Φ s_{j,k} + ∂Φ/∂θ_j x_k + ∂Γ/∂θ_j u_k, s_{j,0} = 0, in O(N n² (1 + 2p)).
+
+    Returns X (N, n) and S (N, p, n).
+    """
+    n_t = u.shape[0]
+    n = Phi.shape[0]
+    m = u.shape[1]
+    p = dPhi.shape[0]
+    X = np.empty((n_t, n))
+    S = np.zeros((n_t, p, n))
+    X[0] = x0
+    for k in range(n_t - 1):
+        for i in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += Phi[i, c] * X[k, c]
+            for c in range(m):
+                acc += Gam[i, c] * u[k, c]
+            X[k + 1, i] = acc
+        for j in range(p):
+            for i in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += Phi[i, c] * S[k, j, c] + dPhi[j, i, c] * X[k, c]
+                for c in range(m):
+                    acc += dGam[j, i, c] * u[k, c]
+                S[k + 1, j, i] = acc
+    return X, S
+
+
+@njit(cache=True)
 def _matmul(a, b):  # pragma: no cover - compiled; loops, not BLAS (tiny matrices)
     n, k = a.shape
     m = b.shape[1]
@@ -234,6 +269,8 @@ def _expm(a):  # pragma: no cover - compiled
 def warm() -> None:
     """Compile the numba kernels of the linear simulator."""
     _dlsim(np.eye(2), np.ones((2, 1)), np.zeros((3, 1)), np.zeros(2))
+    _dlsim_sens(np.eye(2), np.ones((2, 1)), np.zeros((1, 2, 2)), np.zeros((1, 2, 1)),
+                np.zeros((3, 1)), np.zeros(2))
     _expm(np.eye(3))
 
 
@@ -323,11 +360,21 @@ class LinearStateSpaceModel:
                              x0: np.ndarray | None = None):
         """Outputs and exact forward sensitivities.
 
+        Parameters
+        ----------
+        theta : ndarray (n_p,)
+        manoeuvre : Manoeuvre
+        x0 : ndarray (n_x,), optional
+            Initial state (default the manoeuvre's or zeros); when given, the
+            sensitivities to it are computed too (the estimator passes it exactly when it
+            estimates initial states).
+
         Returns
         -------
         y : ndarray (N, n_y)
         dy_dtheta : ndarray (N, n_y, n_p)
         dy_dx0 : ndarray (N, n_y, n_x)
+            Zeros unless ``x0`` was given.
         """
         theta = np.asarray(theta, dtype=float)
         A, B, C, D = self._mats(theta)
@@ -350,14 +397,11 @@ class LinearStateSpaceModel:
             dB.append((mp_[1] - mm_[1]) / (2 * h))
             dC.append((mp_[2] - mm_[2]) / (2 * h))
             dD.append((mp_[3] - mm_[3]) / (2 * h))
-        # augmented state [x, s_1, ..., s_p]
-        na = n * (1 + p)
-        F = np.zeros((na, na))
-        H = np.zeros((na, m))
         e = _expm(big * dt)
         Phi, Gam = e[:n, :n], e[:n, n:]
-        F[:n, :n], H[:n] = Phi, Gam
         nb = n + m
+        dPhi = np.empty((p, n, n))
+        dGam = np.empty((p, n, m))
         for j in range(p):
             # Fréchet derivative L(X, E) = upper-right block of exp([X E; 0 X])
             # (Higham, Functions of Matrices, SIAM 2008, eq. 3.16)
@@ -365,20 +409,15 @@ class LinearStateSpaceModel:
             blk[:nb, :nb] = blk[nb:, nb:] = big * dt
             blk[:n, nb : nb + n], blk[:n, nb + n :] = dA[j] * dt, dB[j] * dt
             de = _expm(blk)[:nb, nb:]
-            r = slice(n * (j + 1), n * (j + 2))
-            F[r, r] = Phi
-            F[r, :n] = de[:n, :n]
-            H[r] = de[:n, n:]
-        x0v = self._x0(manoeuvre, x0)
-        z0 = np.zeros(na)
-        z0[:n] = x0v
-        xa = _dlsim(F, H, u, z0)
-        x = xa[:, :n]
+            dPhi[j], dGam[j] = de[:n, :n], de[:n, n:]
+        x, S = _dlsim_sens(np.ascontiguousarray(Phi), np.ascontiguousarray(Gam), dPhi, dGam,
+                           np.ascontiguousarray(u, dtype=float), self._x0(manoeuvre, x0))
         y = x @ C.T + u @ D.T
         dy = np.empty((u.shape[0], C.shape[0], p))
         for j in range(p):
-            s = xa[:, n * (j + 1) : n * (j + 2)]
-            dy[:, :, j] = s @ C.T + x @ dC[j].T + u @ dD[j].T
+            dy[:, :, j] = S[:, j] @ C.T + x @ dC[j].T + u @ dD[j].T
+        if x0 is None:  # no initial-state sensitivities asked for (as the flight adapter)
+            return y, dy, np.zeros((u.shape[0], C.shape[0], n))
         # state transition Φ^k for the initial-state sensitivities
         phik = _dlsim(np.kron(np.eye(n), Phi), np.zeros((n * n, 1)), np.zeros((u.shape[0], 1)),
                       np.eye(n).ravel(order="F"))
@@ -686,22 +725,36 @@ def _cost(res, rinv):
     return 0.5 * sum(float(np.einsum("iy,yz,iz->", v, rinv, v)) for v in res)
 
 
-def _coloured_middle_oe(s, v, rinv, max_lag):
+def _coloured_middle_oe(s, v, rinv, max_lag, method: str = "auto"):
     """Σ_i Σ_j G_iᵀ C(j−i) G_j with G = R⁻¹S and C(k) = (1/N) Σ_i ν_i ν_{i+k}ᵀ, |k| <= L.
 
-    Evaluated with FFT cross-correlations and convolutions, O(n_y² n_q N log N).
+    With C(−k) = C(k)ᵀ the sum is T_0 + Σ_{k=1..L} (T_k + T_kᵀ), T_k = Σ_i G_iᵀ C(k) G_{i+k}:
+    ``"lags"`` sums that directly, O(L N n_y n_q (n_y + n_q)); ``"fft"`` evaluates the
+    cross-correlations and convolutions with FFTs, O(n_y² n_q N log N) whatever L;
+    ``"auto"`` takes the lag sum for L <= 32 (the usual case: the automatic lag of
+    nearly white residuals is a few samples) and the FFTs beyond.
     """
     n, ny, nq = s.shape
     g = np.einsum("yz,izq->iyq", rinv, s)
-    nfft = 1 << (3 * n - 2).bit_length()
-    fv = np.fft.rfft(v, n=nfft, axis=0)
     if max_lag is None:
         lag = n - 1
     elif isinstance(max_lag, str):
+        nfft = 1 << (2 * n - 1).bit_length()
+        fv = np.fft.rfft(v, n=nfft, axis=0)
         r = np.fft.irfft(fv * np.conj(fv), n=nfft, axis=0)[:n] / n
         lag = int(np.max(auto_lag(r)))
     else:
         lag = min(int(max_lag), n - 1)
+    if method == "lags" or (method == "auto" and lag <= 32):
+        mid = np.zeros((nq, nq))
+        for k in range(lag + 1):
+            ck = v[: n - k].T @ v[k:] / n  # C(k)
+            gk = np.einsum("yz,izq->iyq", ck, g[k:]).reshape(-1, nq)
+            tk = g[: n - k].reshape(-1, nq).T @ gk
+            mid += tk if k == 0 else tk + tk.T
+        return 0.5 * (mid + mid.T)
+    nfft = 1 << (3 * n - 2).bit_length()
+    fv = np.fft.rfft(v, n=nfft, axis=0)
     m = np.arange(-(n - 1), n)
     keep = np.abs(m) <= lag
     fg = np.fft.rfft(g, n=nfft, axis=0)  # (F, ny, nq)
