@@ -1,7 +1,7 @@
 """Benchmark: output-error ML vs scipy.optimize.least_squares on the same problem.
 
-Problem (until the nonlinear flight-model adapter exists): a 4-state longitudinal linear
-model (u, w, q, θ) with 10 unknown stability and control derivatives, one elevator input
+Problem (the flight model has its own benchmark, bench_identify): a 4-state longitudinal
+linear model (u, w, q, θ) with 10 unknown stability and control derivatives, one elevator input
 (an orthogonal multisine plus a 3-2-1-1), 20 s at 200 Hz, four noisy outputs. Both
 estimators start from the same point (every derivative 30 % off). least_squares uses a
 finite-difference Jacobian ('2-point') and the residuals weighted by the output-error
@@ -13,7 +13,9 @@ largest relative difference of the estimates.
 from __future__ import annotations
 
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -23,7 +25,12 @@ from ornithopter.data.fourier import czt_spectrum, fourier_transform
 from ornithopter.sim.inputs import design_multisines, input_3211
 from ornithopter.sysid import LinearStateSpaceModel, Manoeuvre, lesq, output_error
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_of
+
 G = 9.80665
+REPEAT = 3  # best of 3 for the timed fits (shared, noisy machine)
 U0 = 4.0  # trim airspeed [m/s]
 TRUE = np.array([-0.25, 0.4, -0.9, -3.0, 0.6, -4.0, -3.5, 0.3, -2.0, -18.0])
 NAMES = ("X_u", "X_w", "Z_u", "Z_w", "M_u", "M_w", "M_q", "X_de", "Z_de", "M_de")
@@ -54,19 +61,26 @@ def _problem(seed=0):
     return model, Manoeuvre(t, u, z)
 
 
+def _step_left(model, man, theta, w):
+    """max |d| / sigma of the Gauss-Newton step d to the minimum of the fixed-weight cost
+    from theta (exact sensitivities): which estimate stopped short, and by how much."""
+    y, dy, _ = model.simulate_sensitivity(theta, man, None)
+    r = ((man.y - y) * w).reshape(-1)
+    J = (dy * w[None, :, None]).reshape(-1, dy.shape[2])
+    M = J.T @ J
+    d = np.linalg.solve(M, J.T @ r)
+    return float(np.max(np.abs(d) / np.sqrt(np.diag(np.linalg.inv(M)))))
+
+
 def run() -> dict:
     model, man = _problem()
     start = TRUE * 1.3
     model.simulate(TRUE, man, np.zeros(4))  # compile outside the timings
     model.simulate_sensitivity(TRUE, man, np.zeros(4))
 
-    t0 = time.perf_counter()
-    oe = output_error(model, man, start)
-    t_oe = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    oe_fd = output_error(model, man, start, sensitivity="central")
-    t_oe_fd = time.perf_counter() - t0
+    t_oe, oe = best_of(lambda: output_error(model, man, start), repeat=REPEAT)
+    t_oe_fd, oe_fd = best_of(lambda: output_error(model, man, start, sensitivity="central"),
+                             repeat=REPEAT)
 
     w = 1.0 / np.sqrt(np.diag(oe.noise_cov))
     count = [0]
@@ -77,11 +91,13 @@ def run() -> dict:
 
     peers = {}
     for jac in ("2-point", "3-point"):
-        count[0] = 0
-        t0 = time.perf_counter()
-        ls = least_squares(fun, start, jac=jac, method="trf", xtol=1e-12, ftol=1e-12,
-                           gtol=1e-12)
-        peers[jac] = (time.perf_counter() - t0, count[0], ls.x, 0.5 * float(ls.fun @ ls.fun))
+        def fit(jac=jac):
+            count[0] = 0
+            return least_squares(fun, start, jac=jac, method="trf", xtol=1e-12, ftol=1e-12,
+                                 gtol=1e-12)
+
+        t_ls, ls = best_of(fit, repeat=REPEAT)
+        peers[jac] = (t_ls, count[0], ls.x, 0.5 * float(ls.fun @ ls.fun))
     t_ls, n_ls, x_ls, _ = peers["2-point"]
     t_ls3, n_ls3, x_ls3, _ = peers["3-point"]
     cost_oe = 0.5 * float(fun(oe.theta) @ fun(oe.theta))
@@ -110,7 +126,8 @@ def run() -> dict:
         {"case": "least_squares 3-point simulations", "value": n_ls3, "unit": "runs",
          "peer": None, "ratio": None, "target": "reference"},
         {"case": "max relative difference of estimates, OE vs least_squares 2-point",
-         "value": diff, "unit": "-", "peer": peer, "ratio": None, "target": "<= 1e-6"},
+         "value": diff, "unit": "-", "peer": peer, "ratio": None,
+         "target": "- (see the step left: the 2-point Jacobian's noise stops LS2 short)"},
         {"case": "max relative difference of estimates, OE vs least_squares 3-point",
          "value": diff3, "unit": "-", "peer": "least_squares 3-point", "ratio": None,
          "target": "<= 1e-6"},
@@ -122,6 +139,11 @@ def run() -> dict:
         {"case": "max |estimate - truth| / CR bound", "value": err, "unit": "sigma",
          "peer": None, "ratio": None, "target": "< 4"},
     ]
+    for key, x in (("OE", oe.theta), ("least_squares 2-point", x_ls),
+                   ("least_squares 3-point", x_ls3)):
+        results.append({"case": f"Gauss-Newton step left to the minimum (exact sensitivities): "
+                        f"{key}, / CR bound", "value": _step_left(model, man, x, w),
+                        "unit": "sigma", "peer": None, "ratio": None, "target": "-"})
     results += _equation_error_and_fourier()
     return {
         "name": "sysid",
