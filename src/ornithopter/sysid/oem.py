@@ -199,17 +199,9 @@ def _dlsim_sens(Phi, Gam, dPhi, dGam, u, x0):  # pragma: no cover - compiled
     n = Phi.shape[0]
     m = u.shape[1]
     p = dPhi.shape[0]
-    X = np.empty((n_t, n))
+    X = _dlsim(Phi, Gam, u, x0)
     S = np.zeros((n_t, p, n))
-    X[0] = x0
     for k in range(n_t - 1):
-        for i in range(n):
-            acc = 0.0
-            for c in range(n):
-                acc += Phi[i, c] * X[k, c]
-            for c in range(m):
-                acc += Gam[i, c] * u[k, c]
-            X[k + 1, i] = acc
         for j in range(p):
             for i in range(n):
                 acc = 0.0
