@@ -312,6 +312,8 @@ def test_inputs_not_mutated():
     lambda: R.quat_from_axis_angle([0, 0, 1], np.inf),
     lambda: R.skew("abc"),
     lambda: R.quat_rotate([1, 0, 0, 0], [1, 2]),
+    lambda: R.quat_rotate([[1, 0, 0, 0], [0, 0, 0, 0]], [1.0, 0.0, 0.0]),
+    lambda: R.quat_to_dcm([[1, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0]]),
     lambda: R.quat_derivative([1, 0, 0, 0], [1, 2, 3, 4]),
 ])
 def test_bad_inputs_raise_model_error(call):

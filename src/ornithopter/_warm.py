@@ -11,6 +11,7 @@ import sys
 import time
 
 _WARMERS: tuple[str, ...] = (
+    "ornithopter.rotations",
     "ornithopter.sim",
     "ornithopter.sim.sensitivity",
     "ornithopter.multibody",

@@ -27,7 +27,10 @@ J. L. Crassidis, *Fundamentals of Spacecraft Attitude Determination and Control*
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from ornithopter.errors import ModelError
@@ -194,9 +197,12 @@ def quat_to_dcm(q: ArrayLike) -> np.ndarray:
         ``R(q)`` such that ``x_ned = R(q) @ x_b`` (Kuipers 1999, eq. 7.4; Stevens et al.
         2016, eq. 1.8-16).
     """
-    q = _unit_quat(q)
-    C = np.stack(_dcm_entries(*np.ascontiguousarray(np.moveaxis(q, -1, 0))), axis=-1)
-    return C.reshape((*q.shape[:-1], 3, 3))
+    arr = _quat(q)
+    flat = np.ascontiguousarray(arr.reshape(-1, 4))
+    C, bad = _quat_to_dcm_k(flat)
+    if bad >= 0:
+        raise ModelError("q has zero norm: not an attitude")
+    return C.reshape((*arr.shape[:-1], 3, 3))
 
 
 def _dcm_entries(q0, q1, q2, q3):
@@ -212,6 +218,54 @@ def _dcm_entries(q0, q1, q2, q3):
     return (1.0 - 2.0 * (q22 + q33), 2.0 * (q12 - q03), 2.0 * (q13 + q02),
             2.0 * (q12 + q03), 1.0 - 2.0 * (q11 + q33), 2.0 * (q23 - q01),
             2.0 * (q13 - q02), 2.0 * (q23 + q01), 1.0 - 2.0 * (q11 + q22))
+
+
+_dcm_entries_c = njit(cache=True, inline="always")(_dcm_entries)
+
+
+@njit(cache=True)
+def _quat_to_dcm_k(q):  # pragma: no cover - compiled
+    """R(q / |q|) of each row of q (n, 4); the index of the first zero-norm row or -1."""
+    n = q.shape[0]
+    out = np.empty((n, 3, 3))
+    for k in range(n):
+        a, b, c, d = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        s = math.sqrt(a * a + b * b + c * c + d * d)
+        if s < 1e-12:
+            return out, k
+        e = _dcm_entries_c(a / s, b / s, c / s, d / s)
+        for i in range(3):
+            for j in range(3):
+                out[k, i, j] = e[3 * i + j]
+    return out, -1
+
+
+@njit(cache=True)
+def _quat_rotate_k(q, v):  # pragma: no cover - compiled
+    """v + 2 q0 (e x v) + 2 e x (e x v) for unit q = row / |row| of q (n, 4), v (n, 3);
+    the index of the first zero-norm row or -1."""
+    n = q.shape[0]
+    out = np.empty((n, 3))
+    for k in range(n):
+        a, b, c, d = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        s = math.sqrt(a * a + b * b + c * c + d * d)
+        if s < 1e-12:
+            return out, k
+        q0, e1, e2, e3 = a / s, b / s, c / s, d / s
+        v1, v2, v3 = v[k, 0], v[k, 1], v[k, 2]
+        t1 = 2.0 * (e2 * v3 - e3 * v2)
+        t2 = 2.0 * (e3 * v1 - e1 * v3)
+        t3 = 2.0 * (e1 * v2 - e2 * v1)
+        out[k, 0] = v1 + q0 * t1 + (e2 * t3 - e3 * t2)
+        out[k, 1] = v2 + q0 * t2 + (e3 * t1 - e1 * t3)
+        out[k, 2] = v3 + q0 * t3 + (e1 * t2 - e2 * t1)
+    return out, -1
+
+
+def warm() -> None:
+    """Compile the batch kernels of :func:`quat_to_dcm` and :func:`quat_rotate`."""
+    quat_to_dcm(np.array([1.0, 0.0, 0.0, 0.0]))
+    quat_rotate(np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
 
 
 def dcm_to_quat(C: ArrayLike) -> np.ndarray:
@@ -276,14 +330,15 @@ def quat_rotate(q: ArrayLike, v: ArrayLike) -> np.ndarray:
         The vectors in NED axes [same unit]. Uses ``v + 2 q0 (e x v) + 2 e x (e x v)``
         (Kuipers 1999, sec. 5.13), algebraically equal to ``R(q) v``.
     """
-    q = _unit_quat(q)
+    q = _quat(q)
     v = _vec3(v, "v")
-    q0, e1, e2, e3 = np.moveaxis(q, -1, 0)
-    v1, v2, v3 = np.moveaxis(v, -1, 0)
-    t1, t2, t3 = 2.0 * (e2 * v3 - e3 * v2), 2.0 * (e3 * v1 - e1 * v3), 2.0 * (e1 * v2 - e2 * v1)
-    return np.stack([v1 + q0 * t1 + (e2 * t3 - e3 * t2),
-                     v2 + q0 * t2 + (e3 * t1 - e1 * t3),
-                     v3 + q0 * t3 + (e1 * t2 - e2 * t1)], axis=-1)
+    shape = np.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    qf = np.ascontiguousarray(np.broadcast_to(q, (*shape, 4)).reshape(-1, 4))
+    vf = np.ascontiguousarray(np.broadcast_to(v, (*shape, 3)).reshape(-1, 3))
+    out, bad = _quat_rotate_k(qf, vf)
+    if bad >= 0:
+        raise ModelError("q has zero norm: not an attitude")
+    return out.reshape((*shape, 3))
 
 
 # --------------------------------------------------------------------------- Euler 3-2-1
