@@ -154,15 +154,17 @@ def test_dryden_rotary_gusts_match_their_closed_form_spectra():
     kw = dict(airspeed=v, duration=4000.0, dt=dt, sigma=sigma, length=length)
     g = dryden_rotary_turbulence(span=span, seed=11, **kw)
     np.testing.assert_array_equal(g.wind.values, dryden_turbulence(seed=11, **kw).values)
-    assert g.rates.shape == g.wind.values.shape
+    assert g.rates.shape == g.mil.shape == g.wind.values.shape
+    # heading 0: turbulence axes = NED, the air's angular velocity is (p_g, -q_g, -r_g)
+    np.testing.assert_array_equal(g.rates, g.mil * np.array([1.0, -1.0, -1.0]))
     fs = 1.0 / dt
     for i, (comp, src) in enumerate((("p", 2), ("q", 2), ("r", 1))):
         w = np.linspace(0.0, 2e4, 2_000_001)
         phi = dryden_psd(w, sigma=sigma[src], length=length[src], airspeed=v,
                          component=comp, span=span)
         var = np.trapezoid(phi, w)
-        assert np.var(g.rates[:, i]) == pytest.approx(var, rel=0.1), comp
-        f, pxx = signal.welch(g.rates[:, i], fs=fs, nperseg=4096)
+        assert np.var(g.mil[:, i]) == pytest.approx(var, rel=0.1), comp
+        f, pxx = signal.welch(g.mil[:, i], fs=fs, nperseg=4096)
         band = (f > 0.05) & (f < 2.0)
         analytic = 2 * np.pi * dryden_psd(2 * np.pi * f[band], sigma=sigma[src],
                                           length=length[src], airspeed=v, component=comp,
@@ -173,8 +175,8 @@ def test_dryden_rotary_gusts_match_their_closed_form_spectra():
     # q_g and r_g come from the w and v gusts' own noise: correlated with the along-track
     # differences +dw/dx and -dv/dx (independent noise would give |corr| ~ 0.002 here)
     x, h = g.wind.values, 10
-    assert np.corrcoef(g.rates[h:-h, 1], x[2 * h:, 2] - x[:-2 * h, 2])[0, 1] > 0.4
-    assert np.corrcoef(g.rates[h:-h, 2], x[:-2 * h, 1] - x[2 * h:, 1])[0, 1] > 0.4
+    assert np.corrcoef(g.mil[h:-h, 1], x[2 * h:, 2] - x[:-2 * h, 2])[0, 1] > 0.4
+    assert np.corrcoef(g.mil[h:-h, 2], x[:-2 * h, 1] - x[2 * h:, 1])[0, 1] > 0.4
     with pytest.raises(ModelError):
         dryden_rotary_turbulence(span=0.0, seed=1, **kw)
     with pytest.raises(ModelError):

@@ -1,10 +1,11 @@
 """Wind: constant wind, discrete (1 - cosine) gusts and Dryden turbulence on a time grid.
 
 Every wind model is pre-evaluated into a :class:`WindField` -- a uniform time grid of NED
-wind vectors -- so that the flight model's right-hand side only interpolates it (compiled
-:func:`wind_at_k`). Random turbulence is therefore generated once, seeded, outside the
-integrator, and the integrator keeps its order as long as the grid spacing is a multiple of
-the integration step and aligned with it (the interpolant is linear between grid points).
+wind vectors, optionally with the air's angular velocity (rotary gusts) -- so that the
+flight model's right-hand side only interpolates it (compiled :func:`wind_at_k`). Random
+turbulence is therefore generated once, seeded, outside the integrator, and the integrator
+keeps its order as long as the grid spacing is a multiple of the integration step and
+aligned with it (the interpolant is linear between grid points).
 
 Sources
 -------
@@ -23,7 +24,8 @@ Sources
 
   (Phi_w like Phi_v with L_w). Taylor's frozen-turbulence hypothesis at airspeed V.
   The rotary gusts p_g, q_g, r_g of the same table (:func:`dryden_rotary_turbulence`) are
-  generated alongside, q_g and r_g from the w and v gusts' own noise.
+  generated alongside, q_g and r_g from the w and v gusts' own noise; as the air's angular
+  velocity (:class:`DrydenGusts`, ``WindField.rates``) the flight model applies them.
   The series is produced by the exact discrete equivalent of the shaping filters
   (Van Loan 1978, "Computing integrals involving the matrix exponential", IEEE TAC 23(3)),
   started from the stationary covariance, so the samples have exactly the continuous
@@ -95,7 +97,14 @@ def wind_at_k(t0: float, dt: float, values: np.ndarray, t: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class WindField:
-    """Wind on a uniform time grid, NED components [m/s].
+    """Wind on a uniform time grid, NED components [m/s], with an optional air rotation.
+
+    The air moves as a rigid body about the vehicle's root-body (fuselage) origin: at a
+    point ``r`` relative to that origin (NED) the air velocity is
+    ``values(t) + rates(t) x r`` (:meth:`air_velocity`). ``rates`` is the air's angular
+    velocity -- the rotary gusts of :func:`dryden_rotary_turbulence`, mapped from the
+    MIL-F-8785C definitions as :class:`DrydenGusts` documents -- and the flight model's RHS
+    applies it to every aerodynamic surface (:mod:`ornithopter.sim.flight`).
 
     Attributes
     ----------
@@ -105,11 +114,15 @@ class WindField:
         Grid spacing [s] (ignored for a single-row, constant field).
     values : numpy.ndarray
         (n, 3) wind velocity of the air relative to the ground, NED [m/s] (read-only).
+    rates : numpy.ndarray or None
+        (n, 3) angular velocity of the air, NED [rad/s], on the same grid (read-only);
+        None (default): the air does not rotate.
     """
 
     t0: float
     dt: float
     values: np.ndarray
+    rates: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         vals = np.array(self.values, dtype=float)
@@ -123,32 +136,62 @@ class WindField:
         object.__setattr__(self, "values", vals)
         object.__setattr__(self, "t0", float(self.t0))
         object.__setattr__(self, "dt", float(self.dt))
+        if self.rates is not None:
+            rates = np.array(self.rates, dtype=float)
+            if rates.shape != vals.shape:
+                raise ModelError(f"wind rates must have the shape of the values {vals.shape}, "
+                                 f"got {rates.shape}")
+            if not np.all(np.isfinite(rates)):
+                raise ModelError("wind rates must be finite")
+            rates.setflags(write=False)
+            object.__setattr__(self, "rates", rates)
 
     @property
     def times(self) -> np.ndarray:
         """Grid times [s]."""
         return self.t0 + self.dt * np.arange(self.values.shape[0])
 
+    def _interp(self, table: np.ndarray, t: float | np.ndarray) -> np.ndarray:
+        tt = np.asarray(t, dtype=float)
+        if table.shape[0] == 1:
+            return np.broadcast_to(table[0], (*tt.shape, 3)).copy()
+        grid = self.times
+        return np.stack([np.interp(tt, grid, table[:, i]) for i in range(3)], axis=-1)
+
     def at(self, t: float | np.ndarray) -> np.ndarray:
         """Wind [m/s] NED at time(s) ``t`` [s], linear between grid points; shape (..., 3)."""
-        tt = np.asarray(t, dtype=float)
-        if self.values.shape[0] == 1:
-            return np.broadcast_to(self.values[0], (*tt.shape, 3)).copy()
-        grid = self.times
-        return np.stack([np.interp(tt, grid, self.values[:, i]) for i in range(3)], axis=-1)
+        return self._interp(self.values, t)
+
+    def rates_at(self, t: float | np.ndarray) -> np.ndarray:
+        """Air angular velocity [rad/s] NED at time(s) ``t`` [s] (zeros without ``rates``),
+        linear between grid points as in the RHS; shape (..., 3)."""
+        if self.rates is None:
+            return np.zeros((*np.shape(t), 3))
+        return self._interp(self.rates, t)
+
+    def air_velocity(self, t: float | np.ndarray, r) -> np.ndarray:
+        """Air velocity [m/s] NED at time(s) ``t`` [s] and NED offset(s) ``r`` [m] from the
+        vehicle's root-body origin: ``at(t) + rates_at(t) x r`` (shapes broadcast)."""
+        return self.at(t) + np.cross(self.rates_at(t), np.asarray(r, dtype=float))
 
     def __add__(self, other: WindField) -> WindField:
-        """Superpose two fields on the same grid (a constant field adds to any grid)."""
+        """Superpose two fields on the same grid (a constant field adds to any grid); the
+        air angular velocities add too."""
         if not isinstance(other, WindField):
             return NotImplemented
         a, b = self, other
         if a.values.shape[0] == 1:
             a, b = b, a
-        if b.values.shape[0] == 1:
-            return WindField(a.t0, a.dt, a.values + b.values[0])
-        if a.values.shape != b.values.shape or a.t0 != b.t0 or not np.isclose(a.dt, b.dt):
+        if b.values.shape[0] > 1 and (a.values.shape != b.values.shape or a.t0 != b.t0
+                                      or not np.isclose(a.dt, b.dt)):
             raise ModelError("wind fields must share the time grid (t0, dt, length) to be added")
-        return WindField(a.t0, a.dt, a.values + b.values)
+        const = b.values.shape[0] == 1
+        rates = None
+        if a.rates is not None or b.rates is not None:
+            ra = np.zeros_like(a.values) if a.rates is None else a.rates
+            rb = np.zeros_like(b.values) if b.rates is None else b.rates
+            rates = ra + (rb[0] if const else rb)
+        return WindField(a.t0, a.dt, a.values + (b.values[0] if const else b.values), rates)
 
 
 def _grid(duration: float, dt: float, t0: float) -> np.ndarray:
@@ -449,18 +492,41 @@ def _rotary_filter(comp: str, sigma: float, length: float, airspeed: float, span
 class DrydenGusts:
     """Dryden turbulence with its rotary components (:func:`dryden_rotary_turbulence`).
 
+    The MIL-F-8785C rotary gusts are gradients of the gust velocity in turbulence axes
+    (x along the flight direction, y to the right, z down): ``p_g = dw_g/dy``,
+    ``q_g = dw_g/dx``, ``r_g = -dv_g/dx``. Read as a rigid rotation of the air,
+    ``w_g(y) = w_0 + p_g y``, ``w_g(x) = w_0 + q_g x`` and ``v_g(x) = v_0 - r_g x`` are the
+    z and y components of ``Omega x r`` (``(Omega x r)_z = Omega_x y - Omega_y x``,
+    ``(Omega x r)_y = Omega_z x - Omega_x z``), so the air's angular velocity is
+    ``Omega = (p_g, -q_g, -r_g)`` in turbulence axes, and the rate of a body whose axes
+    are the turbulence axes relative to the air is ``(p - p_g, q + q_g, r + r_g)``. The
+    rigid rotation also implies gradients the standard leaves unspecified (e.g.
+    ``dv_g/dz = -p_g``): the modelling assumption of applying it. ``rates``
+    holds this ``Omega`` rotated to NED by the heading (as a vector, like the wind).
+
     Attributes
     ----------
     wind : WindField
         Translational gusts u, v, w as NED wind [m/s] (the same series as
-        :func:`dryden_turbulence` with the same arguments and seed).
+        :func:`dryden_turbulence` with the same arguments and seed), without rotation.
     rates : numpy.ndarray
-        (n, 3) rotary gusts p_g, q_g, r_g [rad/s] on the same grid, rotated to NED like the
-        wind (read-only).
+        (n, 3) angular velocity of the air, NED [rad/s], on the same grid (read-only):
+        ``C_nt (p_g, -q_g, -r_g)``, ``C_nt`` the heading rotation. This is what the flight
+        model applies when flown through :attr:`field`.
+    mil : numpy.ndarray
+        (n, 3) the rotary gusts ``(p_g, q_g, r_g)`` [rad/s] as MIL-F-8785C defines them,
+        in turbulence axes (read-only).
     """
 
     wind: WindField
     rates: np.ndarray
+    mil: np.ndarray
+
+    @property
+    def field(self) -> WindField:
+        """The wind with the air's rotation, to fly through:
+        ``orn.simulate(model, T, wind=gusts.field)``."""
+        return WindField(self.wind.t0, self.wind.dt, self.wind.values, self.rates)
 
 
 def _heading_rotation(heading: float) -> np.ndarray:
@@ -498,9 +564,11 @@ def dryden_rotary_turbulence(
     its own noise. Every series is the exact discrete equivalent of its shaping filter,
     started stationary. Parameters as :func:`dryden_turbulence`, plus ``span`` [m].
 
-    The flight model's RHS takes a spatially uniform wind table, so it does not apply the
-    rotary gusts (they would enter as a wind gradient across the span of the strips); they
-    are provided for analyses and for models that take rotary gust inputs.
+    The result keeps the MIL rates (``DrydenGusts.mil``) and the air's angular velocity in
+    NED they define (``DrydenGusts.rates``, sign mapping in :class:`DrydenGusts`); fly
+    through ``DrydenGusts.field`` (a :class:`WindField` with ``rates``) and the flight
+    model's RHS applies the rotation to every aerodynamic surface, as a rigid rotation of
+    the air about the root body's origin (:mod:`ornithopter.sim.flight`).
 
     Parameters
     ----------
@@ -547,9 +615,12 @@ def dryden_rotary_turbulence(
             z = np.concatenate([zw, z], axis=1)
         rates[:, i] = _propagate(phi, chol, c_stat @ n0, z, c[0].copy())
     rot = _heading_rotation(heading)
-    out = rates @ rot.T
+    # the air's angular velocity in turbulence axes (DrydenGusts notes), then to NED
+    omega = rates * np.array([1.0, -1.0, -1.0])
+    out = omega @ rot.T
     out.setflags(write=False)
-    return DrydenGusts(WindField(t0, dt, turb @ rot.T), out)
+    rates.setflags(write=False)
+    return DrydenGusts(WindField(t0, dt, turb @ rot.T), out, rates)
 
 
 def dryden_turbulence(

@@ -23,7 +23,13 @@ added mass of the tree joins the fuselage block of M, and the wrench of the acce
 known before the solve (prescribed joints, velocity products) joins the generalized force.
 Wind (constant, gusts, pre-generated turbulence) is a table that
 the RHS interpolates, so a fixed-step integrator keeps its order; sensors are applied to the
-trajectory afterwards (:mod:`ornithopter.sensors`).
+trajectory afterwards (:mod:`ornithopter.sensors`). The table may carry the air's angular
+velocity w_air (rotary gusts, ``WindField.rates``): the air then moves as a rigid body about
+the root body's origin, velocity ``w + w_air x r`` at the offset r, and each body i's
+surfaces see the twist relative to that air, ``[v_i - w_i - w_air,i x p_i; omega_i -
+w_air,i]`` (p_i: body i's origin from the root origin, body i axes). The air's rotation
+does not enter the added-mass term (as the wind's time derivative does not). With a zero
+rate table the RHS does only the flag test of the still-air case.
 
 One argument order everywhere: ``f(t, x, u, params)`` (DESIGN.md).
 """
@@ -51,7 +57,7 @@ from ornithopter.aero.model import (
     aero_wrenches_add_k,
     build_aero,
 )
-from ornithopter.aero.wind import WindField, wind_at3_k
+from ornithopter.aero.wind import DrydenGusts, WindField, wind_at3_k
 from ornithopter.errors import ModelError
 from ornithopter.multibody import MultibodySystem
 from ornithopter.multibody.kernels import (
@@ -90,6 +96,8 @@ AUX_NAMES = (
 
 _NO_ADDED_MASS = np.zeros((0, 6, 6))
 _NO_ADDED_MASS.setflags(write=False)
+_NO_RATES = np.zeros((1, 3))
+_NO_RATES.setflags(write=False)
 
 
 class FlightParams(NamedTuple):
@@ -123,6 +131,10 @@ class FlightParams(NamedTuple):
         Added-mass matrices of the strip wings per unit air density [m^3, m^4, m^5]
         (:meth:`ornithopter.aero.AeroModel.added_mass` at rho = 1), body axes about the body
         origin; empty when no surface has ``added_mass = true`` (then it costs nothing).
+    wind_rates : (n_w, 3) or (1, 3)
+        Angular velocity of the air, NED [rad/s], on the wind table's grid (rotary gusts,
+        ``WindField.rates``); default one row of zeros. Where it interpolates to exactly
+        zero the RHS skips it (no extra work).
     """
 
     tree: Tree
@@ -139,6 +151,7 @@ class FlightParams(NamedTuple):
     wind_dt: float
     wind: np.ndarray
     added_mass: np.ndarray = _NO_ADDED_MASS
+    wind_rates: np.ndarray = _NO_RATES
 
 
 @njit(cache=True, inline="always")
@@ -165,7 +178,7 @@ def _workspace(nb: int):
     nv = nb + 5
     nj = nb - 1
     buf = np.empty(9 * nb + nv * nv + nb + 3 * nb + 9 * nb + 4 * 6 * nb + 3 * nb + 9
-                   + 5 * nv + 6 + 2 * nj + 6 * nb + 36 * nb)
+                   + 5 * nv + 6 + 2 * nj + 6 * nb + 36 * nb + 6 * nb)
     o = 0
     A0 = buf[o:o + 6 * nb].reshape((nb, 6))
     o += 6 * nb
@@ -208,8 +221,10 @@ def _workspace(nb: int):
     theta = buf[o:o + nj]
     o += nj
     thd = buf[o:o + nj]
+    o += nj
+    Vr = buf[o:o + 6 * nb].reshape((nb, 6))
     return (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
-            A0, Mc)
+            A0, Mc, Vr)
 
 
 @njit(**_OPTS)
@@ -232,13 +247,13 @@ def _borrowed(P, W):
     Pb = FlightParams(tree, aero, borrow(P.drive), P.wave_mean, borrow(P.wave_a),
                       borrow(P.wave_b), borrow(P.servo), borrow(P.servo_joint),
                       borrow(P.wing_joints), P.density, P.wind_t0, P.wind_dt, borrow(P.wind),
-                      borrow(P.added_mass))
+                      borrow(P.added_mass), borrow(P.wind_rates))
     (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
-     A0, Mc) = W
+     A0, Mc, Vr) = W
     Wb = (borrow(E), borrow(M), borrow(cm), borrow(ch), borrow(cI), borrow(V), borrow(A),
           borrow(F), borrow(b), borrow(rhs), borrow(invd), borrow(vd), borrow(theta),
           borrow(thd), borrow(v), borrow(Fw), borrow(wind_b), borrow(C), borrow(ext),
-          borrow(A0), borrow(Mc))
+          borrow(A0), borrow(Mc), borrow(Vr))
     return Pb, Wb
 
 
@@ -370,7 +385,7 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
     workspace ``W``; nothing is allocated (unless a regression surface is active).
     """
     (E, M, cm, ch, cI, V, A, F, b, rhs, invd, vd, theta, thd, v, Fw, wind_b, C, ext,
-     A0, Mc) = W
+     A0, Mc, Vr) = W
     tree = P.tree
     nb = tree.mass.shape[0]
     nj = nb - 1
@@ -413,28 +428,52 @@ def _evaluate_py(t, x, u, P, W, xdot, aux):
     _velocities(tree, E, v, V)
     # wind in each body's axes (skipped in still air)
     w0, w1, w2 = wind_at3_k(P.wind_t0, P.wind_dt, P.wind, t)
+    g0, g1, g2 = wind_at3_k(P.wind_t0, P.wind_dt, P.wind_rates, t)
     _dcm_nb(q0, q1, q2, q3, C)
-    if w0 == 0.0 and w1 == 0.0 and w2 == 0.0:
-        for i in range(nb):
-            wind_b[i, 0] = 0.0
-            wind_b[i, 1] = 0.0
-            wind_b[i, 2] = 0.0
+    Vs = V  # the twists the aerodynamic surfaces see
+    if g0 == 0.0 and g1 == 0.0 and g2 == 0.0:
+        if w0 == 0.0 and w1 == 0.0 and w2 == 0.0:
+            for i in range(nb):
+                wind_b[i, 0] = 0.0
+                wind_b[i, 1] = 0.0
+                wind_b[i, 2] = 0.0
+        else:
+            # the wind in body i's axes: E_i (E_p (... E_1 w_b)) down the tree
+            wind_b[0, 0] = C[0, 0] * w0 + C[1, 0] * w1 + C[2, 0] * w2
+            wind_b[0, 1] = C[0, 1] * w0 + C[1, 1] * w1 + C[2, 1] * w2
+            wind_b[0, 2] = C[0, 2] * w0 + C[1, 2] * w1 + C[2, 2] * w2
+            for i in range(1, nb):
+                p = tree.parent[i]
+                for r_ in range(3):
+                    wind_b[i, r_] = (E[i, r_, 0] * wind_b[p, 0] + E[i, r_, 1] * wind_b[p, 1]
+                                     + E[i, r_, 2] * wind_b[p, 2])
     else:
-        # the wind in body i's axes: E_i (E_p (... E_1 w_b)) down the tree
-        wind_b[0, 0] = C[0, 0] * w0 + C[1, 0] * w1 + C[2, 0] * w2
-        wind_b[0, 1] = C[0, 1] * w0 + C[1, 1] * w1 + C[2, 1] * w2
-        wind_b[0, 2] = C[0, 2] * w0 + C[1, 2] * w1 + C[2, 2] * w2
+        # rotating air (rotary gusts): the air moves rigidly, velocity w + w_air x r about
+        # the root origin, i.e. the twist [w; w_air] at the root, carried down the tree by
+        # the same motion transforms as the body twists. Body i's surfaces then see the
+        # twist [v_i; omega_i - w_air_i] and the wind w_i + w_air_i x p_i at its origin.
+        Vr[0, 0] = C[0, 0] * w0 + C[1, 0] * w1 + C[2, 0] * w2
+        Vr[0, 1] = C[0, 1] * w0 + C[1, 1] * w1 + C[2, 1] * w2
+        Vr[0, 2] = C[0, 2] * w0 + C[1, 2] * w1 + C[2, 2] * w2
+        Vr[0, 3] = C[0, 0] * g0 + C[1, 0] * g1 + C[2, 0] * g2
+        Vr[0, 4] = C[0, 1] * g0 + C[1, 1] * g1 + C[2, 1] * g2
+        Vr[0, 5] = C[0, 2] * g0 + C[1, 2] * g1 + C[2, 2] * g2
         for i in range(1, nb):
             p = tree.parent[i]
+            Vr[i, 0], Vr[i, 1], Vr[i, 2], Vr[i, 3], Vr[i, 4], Vr[i, 5] = _mx6(
+                E, tree.r, i, Vr[p, 0], Vr[p, 1], Vr[p, 2], Vr[p, 3], Vr[p, 4], Vr[p, 5])
+        for i in range(nb):
             for r_ in range(3):
-                wind_b[i, r_] = (E[i, r_, 0] * wind_b[p, 0] + E[i, r_, 1] * wind_b[p, 1]
-                                 + E[i, r_, 2] * wind_b[p, 2])
+                wind_b[i, r_] = Vr[i, r_]
+                Vr[i, r_] = V[i, r_]
+                Vr[i, 3 + r_] = V[i, 3 + r_] - Vr[i, 3 + r_]
+        Vs = Vr
     rho = P.density if P.density >= 0.0 else isa_density_k(-x[2])
     phase = phi - math.floor(phi)
     for i in range(nb):
         for c in range(6):
             Fw[i, c] = 0.0
-    aero_wrenches_add_k(P.aero, V, wind_b, rho, phase, wa, wr_, Fw)
+    aero_wrenches_add_k(P.aero, Vs, wind_b, rho, phase, wa, wr_, Fw)
     added = P.added_mass.shape[0] > 0
     if added:
         # added mass, the part known before the solve: wrenches -M_a A0 at zero fuselage
@@ -728,13 +767,26 @@ class FlightModel:
         return self.actuators.servos[i].role or self.actuators.servos[i].name
 
     def params_with_wind(self, wind: WindField | None) -> FlightParams:
-        """The model's parameters with a wind table (None: still air)."""
+        """The model's parameters with a wind table (None: still air).
+
+        ``wind.rates`` (the air's angular velocity, rotary gusts) fills
+        ``FlightParams.wind_rates``; a field without rates, or with rates that are all zero,
+        gets the default one-row zero table, which the RHS skips. A
+        :class:`~ornithopter.aero.wind.DrydenGusts` is flown through its ``field``.
+        """
         if wind is None:
             return self.params
+        if isinstance(wind, DrydenGusts):
+            raise ModelError("wind must be a WindField; fly DrydenGusts through its .field "
+                             "(the translational gusts with the air's rotation)")
         if not isinstance(wind, WindField):
             raise ModelError(f"wind must be a WindField, got {type(wind).__name__}")
+        rates = _NO_RATES
+        if wind.rates is not None and np.any(wind.rates != 0.0):
+            rates = _ro(np.asarray(wind.rates, dtype=float))
         return self.params._replace(wind_t0=float(wind.t0), wind_dt=float(wind.dt),
-                                    wind=_ro(np.asarray(wind.values, dtype=float)))
+                                    wind=_ro(np.asarray(wind.values, dtype=float)),
+                                    wind_rates=rates)
 
     # ------------------------------------------------------------------ evaluation
     def _check_xu(self, x: object, u: object) -> tuple[np.ndarray, np.ndarray]:
