@@ -35,6 +35,19 @@ def test_simulate_is_reproducible_by_seed(tmp_path):
     assert orn.read_log(a) == orn.read_log(b)
 
 
+def test_simulate_rotary_gusts_change_the_roll_response(tmp_path):
+    """--gust dryden-rotary flies the same translational series plus the air's rotation:
+    the roll rate departs from the --gust dryden flight of the same seed, while the
+    airspeed at the fuselage origin (the translational wind only) starts out equal."""
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    for p, kind in ((a, "dryden"), (b, "dryden-rotary")):
+        assert main(["simulate", "--duration", "1", "--gust", kind, "--seed", "5",
+                     "--no-sensors", "--out", str(p)]) == 0
+    la, lb = orn.read_log(a), orn.read_log(b)
+    assert la["airspeed"][0] == lb["airspeed"][0]
+    assert np.max(np.abs(la["p"] - lb["p"])) > 1e-2
+
+
 def test_simulate_bad_input_one_line_exit_2(tmp_path):
     out = tmp_path / "x.csv"
     cmd = [sys.executable, "-m", "ornithopter.cli", "simulate", "--gust", "typhoon",

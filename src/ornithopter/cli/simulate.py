@@ -13,7 +13,7 @@ DEFAULT_CRUISE = {"throttle": 0.8, "elevator": -0.35, "rudder": 0.0, "airspeed":
                   "pitch": 0.1}
 
 _INPUT_KINDS = ("none", "doublet", "3211", "multisine")
-_GUST_KINDS = ("none", "discrete", "dryden")
+_GUST_KINDS = ("none", "discrete", "dryden", "dryden-rotary")
 
 
 def _parse_vector(text: str, name: str) -> np.ndarray:
@@ -66,7 +66,9 @@ def register(app: typer.Typer) -> None:
                                     help="Input excited by a doublet or 3211."),
         amplitude: float = typer.Option(0.1, "--amplitude", help="Input amplitude [rad or -]."),
         start: float = typer.Option(1.0, "--start", help="Start of a doublet or 3211 [s]."),
-        gust: str = typer.Option("none", "--gust", help="none, discrete (1-cos) or dryden."),
+        gust: str = typer.Option(
+            "none", "--gust",
+            help="none, discrete (1-cos), dryden, or dryden-rotary (with the rotary gusts)."),
         gust_amplitude: float = typer.Option(1.0, "--gust-amplitude",
                                              help="1-cos peak or 20 ft wind [m/s]."),
         wind: str = typer.Option("0,0,0", "--wind", help="Constant wind N,E,D [m/s]."),
@@ -94,7 +96,12 @@ def register(app: typer.Typer) -> None:
         """
         from rich.progress import Progress
 
-        from ornithopter.aero.wind import constant_wind, discrete_gust, dryden_turbulence
+        from ornithopter.aero.wind import (
+            constant_wind,
+            discrete_gust,
+            dryden_rotary_turbulence,
+            dryden_turbulence,
+        )
         from ornithopter.data import write_log
         from ornithopter.errors import ModelError
         from ornithopter.sim import FlightModel, simulate
@@ -123,6 +130,13 @@ def register(app: typer.Typer) -> None:
         elif gust == "dryden":
             w = dryden_turbulence(airspeed=airspeed, duration=duration, dt=dt, seed=seed,
                                   altitude=10.0, wind_20ft=gust_amplitude) + w
+        elif gust == "dryden-rotary":
+            span = model.vehicle.reference.get("span")
+            if span is None:
+                raise ModelError("--gust dryden-rotary needs the vehicle's reference span")
+            w = dryden_rotary_turbulence(airspeed=airspeed, span=float(span),
+                                         duration=duration, dt=dt, seed=seed, altitude=10.0,
+                                         wind_20ft=gust_amplitude).field + w
         controls = {"throttle": throttle, "elevator": elevator, "rudder": rudder}
         controls = {k: v for k, v in controls.items() if k in model.input_names}
         x0 = model.initial_state(airspeed=airspeed, pitch=pitch, throttle=throttle,
