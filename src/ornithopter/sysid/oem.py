@@ -1037,16 +1037,17 @@ def output_error(
         rel_step = float(np.max(np.abs(trial - q) / scale))
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
-        # a small step from coarse sensitivities proves nothing: climb and go on
-        small_step = (rel_cost < ftol or rel_step < xtol) and step_level >= 1
-        if (rel_cost < ftol or rel_step < xtol) and step_level == 0:
-            level = 1
         ys = [m.y - r for m, r in zip(mans, r_trial)]
         if got is None:
             ss_at_q = False
         else:
             ss = got[1]
-            ss_level = level = got[2]
+            ss_level = got[2]
+            level = max(level, ss_level)
+        # a small step from coarse sensitivities proves nothing: climb and go on
+        small_step = (rel_cost < ftol or rel_step < xtol) and step_level >= 1
+        if (rel_cost < ftol or rel_step < xtol) and step_level == 0:
+            level = max(level, 1)
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
                f"(cost {costs[-1]:.6g}, last relative step {rel_step:.3g})")
