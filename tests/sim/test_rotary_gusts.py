@@ -124,6 +124,7 @@ def test_zero_rates_are_bit_identical_to_no_rates(model):
     zeros = np.zeros_like(turb.values)
     Pz = model.params_with_wind(WindField(turb.t0, turb.dt, turb.values, zeros))
     assert Pz.wind_rates.shape == (1, 3)
+    zeros.setflags(write=False)  # typed like the model's tables: no new compilation
     Pt = P0._replace(wind_rates=zeros)  # the RHS interpolates zeros and skips
     u = _u(model)
     for _ in range(4):
