@@ -10,10 +10,14 @@ from ornithopter.errors import ModelError
 from ornithopter.sim.flight import N_BASE, flight_rhs_k, rk4_k
 from ornithopter.sim.inputs import Doublet
 
-# A hand-tuned cruise of the default vehicle (constant throttle and tail setting); the
-# periodic trim of the trim issue replaces it.
-CRUISE = {"throttle": 0.8, "elevator": -0.35, "rudder": 0.0}
-START = {"airspeed": 8.0, "pitch": 0.1}
+from ._parts import (
+    CRUISE,
+    cruise_input,
+    cruise_state,
+    joint_motion,
+    random_state,
+    xdot_from_parts,
+)
 
 
 @pytest.fixture(scope="module")
@@ -21,60 +25,24 @@ def model() -> orn.FlightModel:
     return orn.FlightModel()
 
 
-def _x0(model, **kw):
-    args = dict(START, throttle=CRUISE["throttle"], servo_u=[CRUISE["elevator"], 0.0])
-    args.update(kw)
-    return model.initial_state(**args)
-
-
-def _u(model):
-    return np.array([CRUISE[k] for k in model.input_names])
-
-
-def _random_state(model, rng):
-    x = _x0(model)
-    x[7:10] = rng.normal([5.0, 0.0, 0.5], [1.0, 0.5, 0.5])
-    x[10:13] = rng.normal(0.0, 1.0, 3)
-    q = rng.normal(size=4)
-    x[3:7] = q / np.linalg.norm(q)
-    x[N_BASE] = rng.uniform(3.0, 5.0)
-    x[N_BASE + 1] = rng.uniform(0.0, 3.0)
-    x[N_BASE + 2:] = rng.normal(0.0, 0.2, x.size - N_BASE - 2)
-    return x
+_x0, _u, _random_state = cruise_state, cruise_input, random_state
 
 
 def test_rhs_equals_assembly_from_public_parts(model):
     """The compiled RHS = multibody prescribed dynamics + aero + actuators, assembled here
     from the validated Python APIs of each part (a second assembly of the same model)."""
     rng = np.random.default_rng(7)
-    sysm = model.system
-    from ornithopter.rotations import quat_derivative, quat_rotate
-
     for _ in range(10):
         x = _random_state(model, rng)
         u = _u(model) + rng.normal(0, 0.1, model.n_u)
         xdot = model.rhs(0.3, x, u)
-        # actuators
-        act_dot, wing, servo = model.actuators.derivatives(x[N_BASE:], throttle=u[0],
-                                                           servo_u=u[1:])
-        nj = sysm.n_j
-        theta, thd, thdd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
-        for role in ("wing_right", "wing_left"):
-            j = model.vehicle.joint_index(role)
-            theta[j], thd[j], thdd[j] = wing
-        for i, s in enumerate(model.actuators.servos):
-            theta[s.joint], thd[s.joint], thdd[s.joint] = servo[i]
-        p = np.concatenate([x[0:3], x[3:7], theta])
-        v = np.concatenate([x[7:13], thd])
-        bv = sysm.body_velocities(p, v)
+        act_dot, wing, p, v, thdd = joint_motion(model, x, u)
+        bv = model.system.body_velocities(p, v)
         rho = orn.aero.atmosphere.isa(-x[2]).density
         phase = x[N_BASE + 1] % 1.0
         wr = model.aero.wrenches(bv, rho=float(rho), phase=phase, wing_angle=wing[0],
                                  wing_rate=wing[1])
-        ext = sysm.generalized_force(p, wr)
-        a6, _tau = sysm.prescribed_dynamics(p, v, thdd, external=ext)
-        expect = np.concatenate([quat_rotate(x[3:7], x[7:10]), quat_derivative(x[3:7], x[10:13]),
-                                 a6, act_dot])
+        expect = xdot_from_parts(model, x, p, v, thdd, wr, act_dot)
         np.testing.assert_allclose(xdot, expect, rtol=1e-10, atol=1e-10)
 
 

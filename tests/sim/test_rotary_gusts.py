@@ -11,7 +11,8 @@ from ornithopter.errors import ModelError
 from ornithopter.rotations import quat_to_dcm
 from ornithopter.sim.flight import N_BASE, flight_rhs_k, outputs_k, rk4_k
 
-CRUISE = {"throttle": 0.8, "elevator": -0.35, "rudder": 0.0}
+from ._parts import CRUISE, cruise_input, cruise_state, joint_motion, random_state, xdot_from_parts
+
 AERO = ("aero_fx", "aero_fy", "aero_fz", "aero_mx", "aero_my", "aero_mz")
 
 
@@ -20,27 +21,12 @@ def model() -> orn.FlightModel:
     return orn.FlightModel()
 
 
-def _u(model):
-    return np.array([CRUISE[k] for k in model.input_names])
+_u, _random_state = cruise_input, random_state
 
 
 def _x0(model, **kw):
-    args = dict(airspeed=8.0, pitch=0.0, throttle=CRUISE["throttle"],
-                servo_u=[CRUISE["elevator"], 0.0])
-    args.update(kw)
-    return model.initial_state(**args)
-
-
-def _random_state(model, rng):
-    x = _x0(model)
-    x[7:10] = rng.normal([5.0, 0.0, 0.5], [1.0, 0.5, 0.5])
-    x[10:13] = rng.normal(0.0, 1.0, 3)
-    q = rng.normal(size=4)
-    x[3:7] = q / np.linalg.norm(q)
-    x[N_BASE] = rng.uniform(3.0, 5.0)
-    x[N_BASE + 1] = rng.uniform(0.0, 3.0)
-    x[N_BASE + 2:] = rng.normal(0.0, 0.2, x.size - N_BASE - 2)
-    return x
+    """The cruise start with wings level (pitch 0), heading north."""
+    return cruise_state(model, **{"pitch": 0.0, **kw})
 
 
 def _aero(model, x, u, P=None):
@@ -52,8 +38,6 @@ def test_rhs_with_rotating_air_equals_assembly_from_public_parts(model):
     """Second derivation: the air velocity w + Omega x r evaluated at every body's origin
     from the public body poses (NED -> fuselage -> body), the body twists relative to the
     air handed to the public aero wrapper, then generalized force and prescribed dynamics."""
-    from ornithopter.rotations import quat_derivative, quat_rotate
-
     rng = np.random.default_rng(3)
     sysm = model.system
     for _ in range(6):
@@ -63,17 +47,7 @@ def test_rhs_with_rotating_air_equals_assembly_from_public_parts(model):
         om_ned = rng.normal(0.0, 1.0, 3)
         P = model.params_with_wind(WindField(0.0, 1.0, w_ned[None], om_ned[None]))
         xdot = model.rhs(0.3, x, u, P)
-        act_dot, wing, servo = model.actuators.derivatives(x[N_BASE:], throttle=u[0],
-                                                           servo_u=u[1:])
-        nj = sysm.n_j
-        theta, thd, thdd = np.zeros(nj), np.zeros(nj), np.zeros(nj)
-        for role in ("wing_right", "wing_left"):
-            j = model.vehicle.joint_index(role)
-            theta[j], thd[j], thdd[j] = wing
-        for i, s in enumerate(model.actuators.servos):
-            theta[s.joint], thd[s.joint], thdd[s.joint] = servo[i]
-        p = np.concatenate([x[0:3], x[3:7], theta])
-        v = np.concatenate([x[7:13], thd])
+        act_dot, wing, p, v, thdd = joint_motion(model, x, u)
         bv = sysm.body_velocities(p, v)
         poses = sysm.body_poses(p)
         c_nb = quat_to_dcm(x[3:7] / np.linalg.norm(x[3:7]))
@@ -87,9 +61,7 @@ def test_rhs_with_rotating_air_equals_assembly_from_public_parts(model):
         rho = float(orn.aero.atmosphere.isa(-x[2]).density)
         wr = model.aero.wrenches(rel, rho=rho, wind_b=wind_b, phase=x[N_BASE + 1] % 1.0,
                                  wing_angle=wing[0], wing_rate=wing[1])
-        a6, _tau = sysm.prescribed_dynamics(p, v, thdd, external=sysm.generalized_force(p, wr))
-        expect = np.concatenate([quat_rotate(x[3:7], x[7:10]), quat_derivative(x[3:7], x[10:13]),
-                                 a6, act_dot])
+        expect = xdot_from_parts(model, x, p, v, thdd, wr, act_dot)
         np.testing.assert_allclose(xdot, expect, rtol=1e-10, atol=1e-10)
 
 
