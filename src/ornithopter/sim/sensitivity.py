@@ -37,7 +37,9 @@ arguments, so a write through the copy is seen by the next read through the view
 read would zero f_theta, which the tests against simulator differences would catch.)
 
 Cost of one pass with n_d directions and n_s RK4 steps: 4 n_s (1 + n_d) RHS evaluations
-one-sided, 4 n_s (1 + 2 n_d) central (a plain simulation costs 4 n_s).
+one-sided, 4 n_s (1 + 2 n_d) central, n_s (4 + 2 n_d) coarse (Heun's step for S, see
+``coarse``), a plain simulation 4 n_s; split over ``threads`` groups, each extra group adds
+4 n_s (its own nominal evaluations) and the groups run concurrently.
 """
 
 from __future__ import annotations
