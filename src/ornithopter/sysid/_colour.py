@@ -104,6 +104,10 @@ def toeplitz_apply(r: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y[n - 1 : 2 * n - 1]
 
 
+#: Longest truncation lag summed directly by :func:`coloured_middle` (FFTs beyond).
+_LAG_SUM_MAX = 32
+
+
 def coloured_middle(
     s: np.ndarray,
     v: np.ndarray,
@@ -131,6 +135,12 @@ def coloured_middle(
     Returns
     -------
     ndarray, shape (p, p) or (p, p, K)
+
+    Notes
+    -----
+    With the lags truncated at L <= ``_LAG_SUM_MAX`` the Toeplitz sandwich is summed lag by
+    lag, Σ_l r(l) (H_l + H_lᵀ), H_l = Σ_i s_i s_{i+l}ᵀ (O(L N p²)); otherwise (all lags, or
+    long ones) it is applied by FFT convolution (:func:`toeplitz_apply`).
     """
     n = v.shape[0]
     r = autocorrelation(v)
@@ -144,6 +154,16 @@ def coloured_middle(
         else:
             k = np.arange(n).reshape((n,) + (1,) * (r.ndim - 1))
             r = np.where(k > lag, 0.0, r)
+        top = int(np.max(lag))
+        if top <= _LAG_SUM_MAX:
+            # r vanishes beyond lag L: Σ_l r(l) (H_l + H_lᵀ [l > 0]), H_l = Σ_i s_i s_{i+l}ᵀ,
+            # O(L N p²) instead of the FFTs' O(p N log N)
+            H = np.stack([s[: n - ll].T @ s[ll:] for ll in range(top + 1)])
+            H[1:] += np.swapaxes(H[1:], 1, 2)
+            m = np.tensordot(r[: top + 1], H, axes=([0], [0]))  # (K..., p, p)
+            if v.ndim > 1:
+                m = np.moveaxis(m, 0, -1)
+            return 0.5 * (m + np.swapaxes(m, 0, 1))
     y = toeplitz_apply(r, s)
     if v.ndim == 1:
         m = s.T @ y

@@ -45,7 +45,7 @@ from ornithopter.errors import (
     IllConditionedWarning,
     ModelError,
 )
-from ornithopter.sysid._colour import auto_lag
+from ornithopter.sysid._colour import _LAG_SUM_MAX, auto_lag
 from ornithopter.sysid.regression import FitStatistics, fit_statistics
 
 __all__ = [
@@ -723,8 +723,8 @@ def _coloured_middle_oe(s, v, rinv, max_lag, method: str = "auto"):
     With C(−k) = C(k)ᵀ the sum is T_0 + Σ_{k=1..L} (T_k + T_kᵀ), T_k = Σ_i G_iᵀ C(k) G_{i+k}:
     ``"lags"`` sums that directly, O(L N n_y n_q (n_y + n_q)); ``"fft"`` evaluates the
     cross-correlations and convolutions with FFTs, O(n_y² n_q N log N) whatever L;
-    ``"auto"`` takes the lag sum for L <= 32 (the usual case: the automatic lag of
-    nearly white residuals is a few samples) and the FFTs beyond.
+    ``"auto"`` takes the lag sum for L <= ``_LAG_SUM_MAX`` (32; the usual case: the
+    automatic lag of nearly white residuals is a few samples) and the FFTs beyond.
     """
     n, ny, nq = s.shape
     g = np.einsum("yz,izq->iyq", rinv, s)
@@ -737,7 +737,7 @@ def _coloured_middle_oe(s, v, rinv, max_lag, method: str = "auto"):
         lag = int(np.max(auto_lag(r)))
     else:
         lag = min(int(max_lag), n - 1)
-    if method == "lags" or (method == "auto" and lag <= 32):
+    if method == "lags" or (method == "auto" and lag <= _LAG_SUM_MAX):
         mid = np.zeros((nq, nq))
         for k in range(lag + 1):
             ck = v[: n - k].T @ v[k:] / n  # C(k)
