@@ -117,6 +117,11 @@ def test_threaded_pass_equals_the_single_thread_pass_bit_for_bit(flight, central
     np.testing.assert_array_equal(d1, d2)
     with pytest.raises(ModelError, match="threads"):
         forward_sensitivity(fm.params, x0, 0.0, DT, n, U, slots, threads=0)
+    # no directions at all: the plain RK4 flight, whatever the thread count
+    none = forward_sensitivity(fm.params, x0, 0.0, DT, n, U, [], central=central,
+                               coarse=coarse, threads=2)
+    assert none.S.shape == (n + 1, 0, fm.n_x) and none.n_rhs == 4 * n
+    np.testing.assert_array_equal(none.X, one.X)
 
 
 def test_coarse_sensitivities_are_second_order_and_the_states_exact(flight):

@@ -524,16 +524,10 @@ def forward_sensitivity(
     threads = int(threads)
     if threads < 1:
         raise ModelError(f"threads must be a positive integer, got {threads}")
-    groups = [g for g in np.array_split(np.arange(tab.size), min(threads, tab.size)) if g.size]
-    if len(groups) <= 1:
-        X, S, ok, n_rhs = sensitivity_rk4_k(x, S0, float(t0), float(dt), n_steps, stride, U,
-                                            P, tables, tab, idx, value, h, bool(central),
-                                            bool(coarse))
-        return SensitivityPass(X, S, bool(ok), int(n_rhs), P, tables, tab, idx, value, h,
-                               bool(central))
+    groups = np.array_split(np.arange(tab.size), max(1, min(threads, tab.size)))
     jobs = []
-    for g in groups:  # each group its own writable parameter copies and views
-        if g[0] == 0:
+    for g in groups:  # the first group uses P itself; the others their own copies
+        if not g.size or g[0] == 0:
             Pg, tg = P, tables
         else:
             tg_v = [_aliased(a) for a in (A.r_coef, A.p_tab, params.drive, params.servo)]
@@ -544,10 +538,13 @@ def forward_sensitivity(
         jobs.append((x, np.ascontiguousarray(S0[g]), float(t0), float(dt), n_steps, stride,
                      U, Pg, tg, tab[g], np.ascontiguousarray(idx[g]), value[g], h[g],
                      bool(central), bool(coarse)))
-    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        outs = list(pool.map(lambda a: sensitivity_rk4_k(*a), jobs))
+    if len(jobs) == 1:
+        outs = [sensitivity_rk4_k(*jobs[0])]
+    else:
+        with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+            outs = list(pool.map(lambda a: sensitivity_rk4_k(*a), jobs))
     X = outs[0][0]
-    S = np.concatenate([o[1] for o in outs], axis=1)
+    S = outs[0][1] if len(outs) == 1 else np.concatenate([o[1] for o in outs], axis=1)
     ok = all(bool(o[2]) for o in outs)
     n_rhs = sum(int(o[3]) for o in outs)
     return SensitivityPass(X, S, ok, n_rhs, P, tables, tab, idx, value, h, bool(central))

@@ -45,7 +45,7 @@ from ornithopter.errors import (
     IllConditionedWarning,
     ModelError,
 )
-from ornithopter.sysid._colour import _LAG_SUM_MAX, auto_lag
+from ornithopter.sysid._colour import _LAG_SUM_MAX, auto_lag, autocorrelation
 from ornithopter.sysid.regression import FitStatistics, fit_statistics
 
 __all__ = [
@@ -731,10 +731,7 @@ def _coloured_middle_oe(s, v, rinv, max_lag, method: str = "auto"):
     if max_lag is None:
         lag = n - 1
     elif isinstance(max_lag, str):
-        nfft = 1 << (2 * n - 1).bit_length()
-        fv = np.fft.rfft(v, n=nfft, axis=0)
-        r = np.fft.irfft(fv * np.conj(fv), n=nfft, axis=0)[:n] / n
-        lag = int(np.max(auto_lag(r)))
+        lag = int(np.max(auto_lag(autocorrelation(v))))
     else:
         lag = min(int(max_lag), n - 1)
     if method == "lags" or (method == "auto" and lag <= _LAG_SUM_MAX):
@@ -1013,10 +1010,11 @@ def output_error(
                     0 if can_coarse and pred >= coarse_tol else 1)
                 lvl = max(level, want)
                 yt, st, lvl = sensitivities_at(trial, lvl)
-                got = (yt, st, lvl) if _finite(yt) else None
-                r_trial = None if got is None else [m.y - y for m, y in zip(mans, yt)]
+                got = (st, lvl) if _finite(yt) else None
+                ys_trial = yt if got is not None else None
             else:
-                r_trial = residuals(trial)
+                ys_trial = prob.outputs(trial)
+            r_trial = None if ys_trial is None else [m.y - y for m, y in zip(mans, ys_trial)]
             if r_trial is not None:
                 j_trial = _cost(r_trial, rinv)
                 if j_trial <= J:
@@ -1037,16 +1035,16 @@ def output_error(
         rel_step = float(np.max(np.abs(trial - q) / scale))
         rel_cost = (J - j_trial) / max(J, 1e-300)
         q = trial
-        ys = [m.y - r for m, r in zip(mans, r_trial)]
+        ys = ys_trial
         if got is None:
             ss_at_q = False
         else:
-            ss = got[1]
-            ss_level = got[2]
+            ss, ss_level = got
             level = max(level, ss_level)
         # a small step from coarse sensitivities proves nothing: climb and go on
-        small_step = (rel_cost < ftol or rel_step < xtol) and step_level >= 1
-        if (rel_cost < ftol or rel_step < xtol) and step_level == 0:
+        tiny = rel_cost < ftol or rel_step < xtol
+        small_step = tiny and step_level >= 1
+        if tiny and step_level == 0:
             level = max(level, 1)
     else:
         msg = (f"output error did not converge in {max_iter} iterations "
